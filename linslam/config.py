@@ -1,0 +1,125 @@
+"""Frozen-dataclass configs: `--set key=value` overrides, and their JSON form.
+
+Every back-end's config is a frozen dataclass whose fields carry a docstring. Overrides given as
+strings are parsed by the field's annotated type (bool, int, float, str, `Literal[...]`, or an
+optional of those) and checked against `Literal` choices, so a typo is an `InputError` naming
+the key and the allowed values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from collections.abc import Mapping
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+
+from linslam.errors import InputError
+
+C = TypeVar("C")
+
+_TRUE = {"1", "true", "yes", "on"}
+_FALSE = {"0", "false", "no", "off"}
+
+
+def _parse(text: str, tp: Any, key: str) -> Any:
+    origin = get_origin(tp)
+    if origin is Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if text.strip().lower() in {"none", "null", ""} and len(args) < len(get_args(tp)):
+            return None
+        errors = []
+        for a in args:
+            try:
+                return _parse(text, a, key)
+            except InputError as err:
+                errors.append(str(err))
+        raise InputError(f"--set {key}={text}: " + "; ".join(errors))
+    if origin is Literal:
+        choices = get_args(tp)
+        for c in choices:
+            if str(c) == text:
+                return c
+        raise InputError(
+            f"--set {key}={text}: expected one of " + ", ".join(str(c) for c in choices)
+        )
+    if tp is bool:
+        low = text.strip().lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+        raise InputError(f"--set {key}={text}: expected true or false")
+    if tp is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise InputError(f"--set {key}={text}: expected an integer") from None
+    if tp is float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(f"--set {key}={text}: expected a number") from None
+        if math.isnan(value):
+            raise InputError(f"--set {key}={text}: NaN is not allowed")
+        return value
+    if tp is str:
+        return text
+    raise InputError(f"--set {key}: field of type {tp} cannot be set from the command line")
+
+
+def field_types(config_type: type) -> dict[str, Any]:
+    """Resolved type annotations of a dataclass's fields."""
+    hints = typing.get_type_hints(config_type)
+    return {f.name: hints[f.name] for f in dataclasses.fields(config_type) if f.init}
+
+
+def apply_overrides(config: C, overrides: Mapping[str, str]) -> C:
+    """A copy of `config` with string overrides parsed by each field's type."""
+    if not overrides:
+        return config
+    types = field_types(type(config))
+    changes: dict[str, Any] = {}
+    for key, text in overrides.items():
+        if key not in types:
+            raise InputError(
+                f"--set {key}: {type(config).__name__} has no field {key!r}; fields: "
+                + ", ".join(sorted(types))
+            )
+        changes[key] = _parse(text, types[key], key)
+    try:
+        return dataclasses.replace(config, **changes)  # type: ignore[type-var]
+    except (ValueError, TypeError) as err:
+        raise InputError(f"--set: {err}") from None
+
+
+def parse_set_args(items: list[str] | None) -> dict[str, str]:
+    """`["a=1", "b=x"]` -> {"a": "1", "b": "x"}; a malformed item is an `InputError`."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--set {item!r}: expected key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """The config as a JSON-serialisable dict (nested dataclasses included)."""
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        return {f.name: _jsonable(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    return dict(config)
+
+
+def _jsonable(v: Any) -> Any:
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return to_dict(v)
+    if isinstance(v, (tuple, list)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    if hasattr(v, "item"):
+        return v.item()
+    return str(v)

@@ -1,0 +1,128 @@
+"""Vectorised SE(2) geometry on arrays of poses.
+
+A pose is `(x, y, theta)`; every function takes arrays of shape `(..., 3)` and broadcasts over
+the leading axes. `between(T_w_i, T_w_j)` is the pose of j in the frame of i, the convention of
+g2o's `EDGE_SE2` measurement. `log`/`exp` are the SE(2) exponential coordinates, the ones GTSAM
+4.3's `Pose2.Logmap` uses (and so its `BetweenFactorPose2` error).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+def wrap_angle(theta: ArrayLike) -> Array:
+    """Angles wrapped to [-pi, pi)."""
+    t = np.asarray(theta, dtype=np.float64)
+    return (t + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def compose(T_a_b: ArrayLike, T_b_c: ArrayLike) -> Array:
+    """T_a_c = T_a_b * T_b_c."""
+    a = np.asarray(T_a_b, dtype=np.float64)
+    b = np.asarray(T_b_c, dtype=np.float64)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+    y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
+
+
+def inverse(T_a_b: ArrayLike) -> Array:
+    """T_b_a = T_a_b^-1."""
+    a = np.asarray(T_a_b, dtype=np.float64)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = -(c * a[..., 0] + s * a[..., 1])
+    y = -(-s * a[..., 0] + c * a[..., 1])
+    return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+
+
+def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> Array:
+    """T_i_j = T_w_i^-1 * T_w_j: the pose of j in the frame of i."""
+    a = np.asarray(T_w_i, dtype=np.float64)
+    b = np.asarray(T_w_j, dtype=np.float64)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    dx = b[..., 0] - a[..., 0]
+    dy = b[..., 1] - a[..., 1]
+    return np.stack(
+        [c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1
+    )
+
+
+def _sinc_terms(theta: Array) -> tuple[Array, Array]:
+    """(sin(t)/t, (1 - cos(t))/t), with their series near t = 0."""
+    small = np.abs(theta) < 1e-5
+    t = np.where(small, 1.0, theta)
+    t2 = theta * theta
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
+    b = np.where(small, theta / 2.0 - theta * t2 / 24.0, (1.0 - np.cos(t)) / t)
+    return a, b
+
+
+def log(T: ArrayLike) -> Array:
+    """SE(2) logarithm (v_x, v_y, omega), as `gtsam.Pose2.Logmap`."""
+    p = np.asarray(T, dtype=np.float64)
+    w = wrap_angle(p[..., 2])
+    a, b = _sinc_terms(w)
+    det = a * a + b * b  # V = [[a, -b], [b, a]], V^-1 = [[a, b], [-b, a]] / det
+    vx = (a * p[..., 0] + b * p[..., 1]) / det
+    vy = (-b * p[..., 0] + a * p[..., 1]) / det
+    return np.stack([vx, vy, w], axis=-1)
+
+
+def exp(xi: ArrayLike) -> Array:
+    """SE(2) exponential of (v_x, v_y, omega), as `gtsam.Pose2.Expmap`."""
+    v = np.asarray(xi, dtype=np.float64)
+    a, b = _sinc_terms(v[..., 2])
+    x = a * v[..., 0] - b * v[..., 1]
+    y = b * v[..., 0] + a * v[..., 1]
+    return np.stack([x, y, wrap_angle(v[..., 2])], axis=-1)
+
+
+def to_matrix(T: ArrayLike) -> Array:
+    """Homogeneous 3x3 matrices of shape (..., 3, 3)."""
+    p = np.asarray(T, dtype=np.float64)
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    M = np.zeros(p.shape[:-1] + (3, 3))
+    M[..., 0, 0], M[..., 0, 1], M[..., 0, 2] = c, -s, p[..., 0]
+    M[..., 1, 0], M[..., 1, 1], M[..., 1, 2] = s, c, p[..., 1]
+    M[..., 2, 2] = 1.0
+    return M
+
+
+def from_matrix(M: ArrayLike) -> Array:
+    """Poses from homogeneous 3x3 matrices (the rotation part is read by atan2)."""
+    m = np.asarray(M, dtype=np.float64)
+    return np.stack([m[..., 0, 2], m[..., 1, 2], np.arctan2(m[..., 1, 0], m[..., 0, 0])], axis=-1)
+
+
+def position_complex(T: ArrayLike) -> NDArray[np.complex128]:
+    """Positions as complex numbers x + iy."""
+    p = np.asarray(T, dtype=np.float64)
+    return p[..., 0] + 1j * p[..., 1]
+
+
+def rotation_complex(T: ArrayLike) -> NDArray[np.complex128]:
+    """Orientations as unit complex numbers e^{i theta}."""
+    p = np.asarray(T, dtype=np.float64)
+    return np.exp(1j * p[..., 2])
+
+
+def from_complex(position: ArrayLike, rotation: ArrayLike) -> Array:
+    """Poses from complex positions and complex headings (the heading's modulus is ignored)."""
+    z = np.asarray(position, dtype=np.complex128)
+    r = np.asarray(rotation, dtype=np.complex128)
+    return np.stack([z.real, z.imag, np.angle(r)], axis=-1)
+
+
+def adjoint(T: ArrayLike) -> Array:
+    """Adjoint matrices Ad(T) of shape (..., 3, 3): Ad(T) xi = log(T exp(xi) T^-1) to first order."""
+    p = np.asarray(T, dtype=np.float64)
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    A = np.zeros(p.shape[:-1] + (3, 3))
+    A[..., 0, 0], A[..., 0, 1], A[..., 0, 2] = c, -s, p[..., 1]
+    A[..., 1, 0], A[..., 1, 1], A[..., 1, 2] = s, c, -p[..., 0]
+    A[..., 2, 2] = 1.0
+    return A

@@ -1,0 +1,35 @@
+"""`linslam generate KIND --n N --seed S ... -o PREFIX`: write a synthetic graph and its truth."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("generate", help="generate a synthetic pose graph with ground truth")
+    p.add_argument("kind", help="manhattan | intel | resimulate:intel | resimulate:manhattan")
+    p.add_argument("--n", type=int, help="number of poses (default: the kind's own)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--noise-t", type=float, help="translation noise sigma, metres")
+    p.add_argument("--noise-r", type=float, help="rotation noise sigma, radians")
+    p.add_argument("--gps-every", type=int, help="a GPS fix every K poses")
+    p.add_argument("--gps-sigma", type=float, help="GPS error sigma, metres")
+    p.add_argument("--outliers", type=float, help="ratio of false loop closures")
+    p.add_argument("--outlier-policy", help="random | local | group | local-group")
+    p.add_argument("-o", "--output", required=True, metavar="PREFIX",
+                   help="writes PREFIX.g2o, PREFIX.truth.csv, PREFIX.labels.csv[, PREFIX.gps.csv]")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from datasets.generate import config_from_cli, generate, write_outputs
+
+    config = config_from_cli(
+        kind=args.kind, n=args.n, seed=args.seed, noise_t=args.noise_t, noise_r=args.noise_r,
+        gps_every=args.gps_every, gps_sigma=args.gps_sigma, outliers=args.outliers,
+        outlier_policy=args.outlier_policy,
+    )
+    graph = generate(config)
+    for path in write_outputs(args.output, graph):
+        print(path)
+    return 0

@@ -1,0 +1,104 @@
+"""SE(2) group laws on batches (hypothesis), and agreement with GTSAM's Pose2."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from linslam import se2
+
+coord = st.floats(-100, 100, allow_nan=False)
+angle = st.floats(-np.pi, np.pi, allow_nan=False, exclude_max=True)
+
+
+@st.composite
+def pose_batches(draw, size: int | None = None):
+    n = size if size is not None else draw(st.integers(1, 20))
+    xy = draw(arrays(np.float64, (n, 2), elements=coord))
+    th = draw(arrays(np.float64, (n,), elements=angle))
+    return np.column_stack([xy, th])
+
+
+def close(a, b, tol=1e-9):
+    d = np.asarray(a) - np.asarray(b)
+    d[..., 2] = se2.wrap_angle(d[..., 2])
+    return np.abs(d).max() <= tol * (1 + np.abs(a).max())
+
+
+@given(pose_batches(5))
+def test_identity(T):
+    e = np.zeros_like(T)
+    assert close(se2.compose(T, e), T)
+    assert close(se2.compose(e, T), T)
+
+
+@given(pose_batches(5))
+def test_inverse(T):
+    e = np.zeros_like(T)
+    assert close(se2.compose(T, se2.inverse(T)), e)
+    assert close(se2.compose(se2.inverse(T), T), e)
+
+
+@given(pose_batches(4), pose_batches(4), pose_batches(4))
+def test_associativity(a, b, c):
+    assert close(se2.compose(se2.compose(a, b), c), se2.compose(a, se2.compose(b, c)))
+
+
+@given(pose_batches(6), pose_batches(6))
+def test_between_is_inverse_compose(a, b):
+    assert close(se2.between(a, b), se2.compose(se2.inverse(a), b))
+    assert close(se2.compose(a, se2.between(a, b)), b)
+
+
+@given(pose_batches(6))
+def test_matrix_round_trip(T):
+    M = se2.to_matrix(T)
+    assert close(se2.from_matrix(M), T)
+    assert np.allclose(np.linalg.det(M[:, :2, :2]), 1.0)
+
+
+@given(pose_batches(3), pose_batches(3))
+def test_compose_matches_matrices(a, b):
+    M = se2.to_matrix(a) @ se2.to_matrix(b)
+    assert close(se2.from_matrix(M), se2.compose(a, b))
+
+
+@given(pose_batches(8))
+def test_exp_log_inverse(T):
+    assert close(se2.exp(se2.log(T)), T, 1e-8)
+
+
+def test_wrap_angle_range():
+    t = np.linspace(-20, 20, 1001)
+    w = se2.wrap_angle(t)
+    assert np.all(w >= -np.pi) and np.all(w < np.pi)
+    assert np.allclose(np.exp(1j * w), np.exp(1j * t))
+
+
+@settings(max_examples=30)
+@given(pose_batches(1), pose_batches(1))
+def test_against_gtsam(a, b):
+    ga, gb = gtsam.Pose2(*a[0]), gtsam.Pose2(*b[0])
+    c = ga.compose(gb)
+    assert close(se2.compose(a, b)[0], np.array([c.x(), c.y(), c.theta()]))
+    r = ga.between(gb)
+    assert close(se2.between(a, b)[0], np.array([r.x(), r.y(), r.theta()]))
+    assert np.allclose(se2.log(a)[0], gtsam.Pose2.Logmap(ga), atol=1e-8)
+    e = gtsam.Pose2.Expmap(a[0])
+    assert close(se2.exp(a)[0], np.array([e.x(), e.y(), e.theta()]))
+    assert np.allclose(se2.adjoint(a)[0], ga.AdjointMap(), atol=1e-12)
+
+
+def test_log_near_zero_is_smooth():
+    T = np.array([[1.0, 2.0, 1e-7], [1.0, 2.0, -1e-7], [1.0, 2.0, 0.0]])
+    L = se2.log(T)
+    assert np.allclose(L[:, :2], [[1.0, 2.0]] * 3, atol=1e-6)
+
+
+def test_complex_round_trip():
+    T = np.array([[1.0, -2.0, 0.5], [0.0, 3.0, -3.0]])
+    back = se2.from_complex(se2.position_complex(T), se2.rotation_complex(T))
+    assert close(back, T)

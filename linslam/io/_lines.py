@@ -1,0 +1,203 @@
+"""Shared helpers of the file readers and writers: streaming lines, parsing fields, formatting.
+
+Readers never hold a whole file in memory: `numbered_lines` reads a binary file one line at a
+time (with a bound on the line length, so a file without newlines cannot be slurped either),
+decodes each line as strict UTF-8 and numbers it, so every problem can be reported as an
+`InputError` with the path and the 1-based line. Writers format floats with `repr`, which
+Python guarantees to read back as the identical double.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from linslam.errors import InputError
+
+PathLike = str | os.PathLike[str]
+
+MAX_LINE_BYTES = 1 << 20
+"""Longest line accepted; longer lines (for example a run of NUL bytes) are an error."""
+
+_SHOWN = 40
+"""Longest piece of a bad field quoted in a message."""
+
+
+def source_name(path: PathLike) -> str:
+    """The path as the user gave it, for messages."""
+    return os.fspath(path)
+
+
+def shown(text: str) -> str:
+    """A field's text quoted for a message, cut short if long."""
+    if len(text) > _SHOWN:
+        text = text[:_SHOWN] + "..."
+    return repr(text)
+
+
+def numbered_lines(path: PathLike) -> Iterator[tuple[int, str]]:
+    """Yield (1-based line number, decoded text without the line ending) for every line.
+
+    Raises `InputError` for a file that cannot be opened (no line), is empty, holds a NUL byte,
+    a line longer than `MAX_LINE_BYTES` or bytes that are not UTF-8.
+    """
+    source = source_name(path)
+    try:
+        fh = open(path, "rb")  # closed by the with below
+    except OSError as err:
+        raise InputError(f"cannot open file: {err.strerror or err}", source) from None
+    with fh:
+        number = 0
+        while True:
+            try:
+                raw = fh.readline(MAX_LINE_BYTES + 1)
+            except OSError as err:
+                raise InputError(f"cannot read file: {err.strerror or err}", source) from None
+            if not raw:
+                break
+            number += 1
+            if b"\0" in raw:
+                raise InputError("NUL byte: not a text file", source, number)
+            if len(raw) > MAX_LINE_BYTES:
+                raise InputError(f"line longer than {MAX_LINE_BYTES} bytes", source, number)
+            try:
+                text = raw.decode("utf-8-sig" if number == 1 else "utf-8")
+            except UnicodeDecodeError as err:
+                byte = raw[err.start]
+                raise InputError(
+                    f"not valid UTF-8 (byte 0x{byte:02x} at column {err.start + 1})",
+                    source,
+                    number,
+                ) from None
+            yield number, text.rstrip("\r\n")
+        if number == 0:
+            raise InputError("empty file", source, 1)
+
+
+def records(path: PathLike) -> Iterator[tuple[int, list[str]]]:
+    """Yield (line number, whitespace-separated fields), skipping blank and `#` lines."""
+    for number, text in numbered_lines(path):
+        fields = text.split()
+        if fields and not fields[0].startswith("#"):
+            yield number, fields
+
+
+def parse_floats(
+    fields: Sequence[str], what: str, source: str, line: int, first: int = 1
+) -> list[float]:
+    """Every field as a float, or an `InputError` naming the first non-numeric field.
+
+    `first` is the position of `fields[0]` on its line, for the message.
+    """
+    try:
+        return [float(f) for f in fields]
+    except ValueError:
+        for k, f in enumerate(fields):
+            try:
+                float(f)
+            except ValueError:
+                raise InputError(
+                    f"non-numeric field {shown(f)} (field {first + k} of {what})", source, line
+                ) from None
+        raise  # pragma: no cover - some field failed above
+
+
+def parse_int(text: str, what: str, source: str, line: int) -> int:
+    """An integer id that fits in int64, or an `InputError` quoting the text."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"{what} {shown(text)} is not an integer", source, line) from None
+    if not -(1 << 63) <= value < (1 << 63):
+        raise InputError(f"{what} {shown(text)} is out of range", source, line)
+    return value
+
+
+def require_finite(
+    values: NDArray[np.float64], lines: NDArray[np.int64], what: str, source: str
+) -> None:
+    """Raise an `InputError` at the line of the first row of `values` holding NaN or inf."""
+    if values.size == 0:
+        return
+    bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        flat = values[row].reshape(-1)
+        value = float(flat[~np.isfinite(flat)][0])
+        raise InputError(f"non-finite value {value!r} in {what}", source, int(lines[row]))
+
+
+def first_repeat(values: NDArray[np.int64]) -> int | None:
+    """Index of the first element (in order) that repeats an earlier one, or None."""
+    if len(values) == 0:
+        return None
+    _, first = np.unique(values, return_index=True)
+    repeat = np.ones(len(values), dtype=bool)
+    repeat[first] = False
+    hits = np.flatnonzero(repeat)
+    return int(hits[0]) if len(hits) else None
+
+
+def format_rows(columns: Sequence[NDArray], tag: str | None = None, sep: str = " ") -> list[str]:
+    """Lines `[tag] col1 col2 ...`: ints with str, floats with repr (exact round trip).
+
+    Each column is (m,) or (m, k); the fields are joined by `sep`, each line ends in a newline.
+    """
+    parts: list[list[str]] = []
+    for col in columns:
+        arr = np.asarray(col)
+        arr2 = arr.reshape(len(arr), int(np.prod(arr.shape[1:])))
+        if np.issubdtype(arr2.dtype, np.integer):
+            parts.append([sep.join(map(str, r)) for r in arr2.tolist()])
+        else:
+            as_float = arr2.astype(np.float64).tolist()
+            parts.append([sep.join(map(repr, r)) for r in as_float])
+    head = [] if tag is None else [tag]
+    return [sep.join([*head, *row]) + "\n" for row in zip(*parts, strict=True)]
+
+
+def write_lines(fh, lines: Iterable[str], chunk: int = 4096) -> None:
+    """Write lines in chunks (fewer write calls than one per line)."""
+    buf: list[str] = []
+    for text in lines:
+        buf.append(text)
+        if len(buf) >= chunk:
+            fh.write("".join(buf))
+            buf.clear()
+    if buf:
+        fh.write("".join(buf))
+
+
+def csv_rows(path: PathLike, header: Sequence[str]) -> Iterator[tuple[int, list[str]]]:
+    """Yield (line number, fields) of a simple comma-separated file with a fixed header.
+
+    The first non-blank line must be the header; blank and `#` lines are skipped; every row
+    must have as many fields as the header. Fields are stripped of surrounding spaces.
+    """
+    source = source_name(path)
+    expected = ",".join(header)
+    seen_header = False
+    for number, text in numbered_lines(path):
+        stripped = text.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        fields = [f.strip() for f in stripped.split(",")]
+        if not seen_header:
+            if [f.lower() for f in fields] != list(header):
+                raise InputError(
+                    f"expected the header line {expected!r}, got {shown(stripped)}", source, number
+                )
+            seen_header = True
+            continue
+        if len(fields) != len(header):
+            raise InputError(
+                f"a row of {expected!r} expects {len(header)} fields, got {len(fields)}",
+                source,
+                number,
+            )
+        yield number, fields
+    if not seen_header:
+        raise InputError(f"no header line {expected!r}", source, 1)

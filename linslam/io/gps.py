@@ -1,0 +1,67 @@
+"""GPS fix files: CSV `node,lat,lon,sigma_m` (vertex id, degrees, degrees, metres).
+
+`read_gps_csv` gives (ids, lat, lon, sigma_m) as arrays; the ids are the vertex ids of the
+graph file (map them with the graph's `ids` to build `GpsFixes`). The round trip is exact.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+from linslam.errors import InputError
+from linslam.io._lines import (
+    PathLike,
+    csv_rows,
+    format_rows,
+    parse_floats,
+    parse_int,
+    require_finite,
+    source_name,
+    write_lines,
+)
+from linslam.io.atomic import atomic_write
+
+GPS_HEADER = ("node", "lat", "lon", "sigma_m")
+
+
+def read_gps_csv(
+    path: PathLike,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Read (node ids, lat, lon, sigma_m); latitudes within +-90, longitudes within +-180."""
+    source = source_name(path)
+    nodes: list[int] = []
+    values: list[float] = []
+    lines: list[int] = []
+    for line, fields in csv_rows(path, GPS_HEADER):
+        nodes.append(parse_int(fields[0], "node", source, line))
+        values.extend(parse_floats(fields[1:], "node,lat,lon,sigma_m", source, line, first=2))
+        lines.append(line)
+    lines_arr = np.array(lines, dtype=np.int64)
+    rows = np.array(values, dtype=np.float64).reshape(-1, 3)
+    require_finite(rows, lines_arr, "the GPS fix", source)
+    lat, lon, sigma = rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
+    for bad, what in (
+        (np.abs(lat) > 90, "latitude outside [-90, 90]"),
+        (np.abs(lon) > 180, "longitude outside [-180, 180]"),
+        (~(sigma > 0), "sigma_m must be > 0"),
+    ):
+        if bad.any():
+            raise InputError(what, source, int(lines_arr[np.flatnonzero(bad)[0]]))
+    return np.array(nodes, dtype=np.int64), lat, lon, sigma
+
+
+def write_gps_csv(path: PathLike, ids: object, lat: object, lon: object, sigma_m: object) -> None:
+    """Write `node,lat,lon,sigma_m` rows, atomically, floats exact."""
+    ids_arr = np.asarray(ids, dtype=np.int64).reshape(-1)
+    flat = [np.asarray(a, dtype=np.float64).reshape(-1) for a in (lat, lon, sigma_m)]
+    if any(len(a) != len(ids_arr) for a in flat) or not all(np.isfinite(a).all() for a in flat):
+        raise InputError(
+            f"cannot write GPS fixes: {len(ids_arr)} nodes need as many finite lat, lon, sigma_m",
+            source_name(path),
+        )
+    with atomic_write(os.fspath(path)) as fh:
+        fh.write(",".join(GPS_HEADER) + "\n")
+        write_lines(fh, format_rows([ids_arr, *flat], sep=","))

@@ -14,6 +14,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _line(status: object) -> str:
+    name = getattr(status, "name", "")
+    state = getattr(status, "state", "")
+    return f"{name:12s} {state:10s} {getattr(status, 'path', '')}"
+
+
 def run(args: argparse.Namespace) -> int:
     from datasets import registry
 
@@ -21,17 +27,17 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "list":
         print(f"data directory: {registry.data_dir()}")
         for row in registry.list_datasets():
-            print(row)
+            print(_line(row))
         return 0
     if args.action == "verify":
-        bad = 0
-        for row in registry.verify(names):
-            print(row)
-            bad += not getattr(row, "ok", True)
+        rows = registry.verify(names)
+        for row in rows:
+            print(_line(row))
+        bad = [r.name for r in rows if r.state != "ok"]
         if bad:
-            raise InputError(f"{bad} data set(s) missing or failing their checksum; "
-                             "run `linslam datasets fetch`")
+            raise InputError(f"{len(bad)} data set(s) missing or failing their checksum "
+                             f"({', '.join(bad)}); run `linslam datasets fetch`")
         return 0
-    for path in registry.fetch(names):
-        print(path)
+    for row in registry.fetch(names):
+        print(_line(row))
     return 0

@@ -30,6 +30,6 @@ def run(args: argparse.Namespace) -> int:
         outlier_policy=args.outlier_policy,
     )
     graph = generate(config)
-    for path in write_outputs(args.output, graph):
+    for path in write_outputs(args.output, graph).values():
         print(path)
     return 0

@@ -1,0 +1,237 @@
+"""`generate`: one call from a kind and a seed to a labelled pose graph (with GPS, outliers).
+
+This is what `linslam generate KIND --n N --seed S ... -o PREFIX` runs: `generate(config)` builds
+the graph, `write_outputs(prefix, graph)` writes PREFIX.g2o (vertices = odometry dead reckoning,
+the guess a front-end would hand over; no truth in it), PREFIX.truth.csv, PREFIX.gps.csv (when
+the graph has GPS) and PREFIX.labels.csv.
+
+Random streams: the base graph, the GPS fixes and the outliers each draw from their own stream
+derived from `seed`, so adding GPS or outliers leaves the base graph unchanged and two runs with
+the same config give identical arrays and identical file bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from datasets.assemble import FloatArray, streams
+from datasets.gps import GpsConfig, attach_gps
+from datasets.intel_like import IntelConfig, generate_intel
+from datasets.manhattan import ManhattanConfig, generate_manhattan
+from datasets.noise import NoiseModel
+from datasets.outliers import OutlierConfig, OutlierPolicy, inject_outliers
+from linslam import se2
+from linslam.errors import InputError
+from linslam.geo import HANGZHOU
+from linslam.graph import EdgeKind, PoseGraph
+from linslam.spanning import spanning_tree_guess
+
+Kind = Literal["manhattan", "intel", "resimulate:intel", "resimulate:manhattan"]
+KINDS: tuple[str, ...] = ("manhattan", "intel", "resimulate:intel", "resimulate:manhattan")
+
+#: stream indices under SeedSequence(seed): 0-2 belong to the base generator
+_GPS_STREAM, _OUTLIER_STREAM = 3, 4
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything `linslam generate` can set; None means the kind's own default."""
+
+    kind: Kind = "manhattan"
+    """manhattan, intel, resimulate:intel or resimulate:manhattan."""
+    n: int | None = None
+    """Number of poses (default: 3500 manhattan, 1728 intel, the whole real graph)."""
+    seed: int = 0
+    """Seed of every random draw."""
+    noise_t: float | None = None
+    """Translation noise sigma per axis, metres (default 0.0224 manhattan, 0.015 intel)."""
+    noise_r: float | None = None
+    """Rotation noise sigma, radians (default 0.0224 manhattan, 0.005 intel)."""
+    noise_dof: float | None = None
+    """Student-t degrees of freedom for heavy-tailed noise; None: Gaussian."""
+    gps_every: int | None = None
+    """A GPS fix at every k-th pose; None (and no gps_rate_hz): no GPS."""
+    gps_rate_hz: float | None = None
+    """GPS rate in Hz on the pose timeline instead of gps_every."""
+    keyframe_hz: float = 1.0
+    """Pose (keyframe) rate in Hz, for gps_rate_hz."""
+    gps_sigma: float = 1.0
+    """GPS error sigma per horizontal axis, metres."""
+    gps_dropout: float = 0.0
+    """Probability that a scheduled GPS fix is missing."""
+    gps_multipath_prob: float = 0.0
+    """Probability that a GPS fix carries a multipath offset."""
+    gps_multipath_m: float = 20.0
+    """Length of a multipath offset, metres."""
+    gps_origin_lat: float = HANGZHOU[0]
+    """Latitude of the world origin, degrees."""
+    gps_origin_lon: float = HANGZHOU[1]
+    """Longitude of the world origin, degrees."""
+    outliers: float | None = None
+    """Outlier ratio (false loop closures per loop closure, see outlier_ratio_of)."""
+    outlier_count: int | None = None
+    """Number of false loop closures; overrides outliers."""
+    outlier_policy: OutlierPolicy = "random"
+    """random, local, group or local-group."""
+    outlier_ratio_of: Literal["loops", "edges"] = "loops"
+    """What the outlier ratio counts against."""
+    outlier_group_size: int = 10
+    """Edges per group for the group policies."""
+    outlier_information: Literal["like-inliers", "fixed"] = "like-inliers"
+    """Information of the false closures."""
+    data_dir: str | None = None
+    """Directory of the real data sets for resimulate kinds (default: the registry's)."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise InputError(f"unknown kind {self.kind!r}; expected one of " + ", ".join(KINDS))
+        if self.n is not None and self.n < 2:
+            raise InputError(f"--n must be >= 2, got {self.n}")
+        if self.kind.startswith("resimulate:") and (
+            self.noise_t is not None or self.noise_r is not None
+        ):
+            raise InputError(
+                f"{self.kind} draws noise from the real graph's own information; "
+                "--noise-t/--noise-r do not apply"
+            )
+        for name in ("noise_t", "noise_r"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise InputError(f"--{name.replace('_', '-')} must be > 0, got {v!r}")
+
+    def gps_config(self) -> GpsConfig | None:
+        """The GPS synthesis config, or None without GPS."""
+        if self.gps_every is None and self.gps_rate_hz is None:
+            return None
+        return GpsConfig(
+            every=self.gps_every,
+            rate_hz=self.gps_rate_hz,
+            keyframe_hz=self.keyframe_hz,
+            sigma_m=self.gps_sigma,
+            dropout=self.gps_dropout,
+            multipath_prob=self.gps_multipath_prob,
+            multipath_m=self.gps_multipath_m,
+            origin_lat=self.gps_origin_lat,
+            origin_lon=self.gps_origin_lon,
+        )
+
+    def outlier_config(self) -> OutlierConfig | None:
+        """The outlier injection config, or None without outliers."""
+        if self.outlier_count is None and not self.outliers:
+            return None
+        return OutlierConfig(
+            policy=self.outlier_policy,
+            count=self.outlier_count,
+            ratio=self.outliers,
+            ratio_of=self.outlier_ratio_of,
+            group_size=self.outlier_group_size,
+            information=self.outlier_information,
+        )
+
+
+def _noise(default: NoiseModel, config: GenerateConfig) -> NoiseModel:
+    sx, sy, sr = np.sqrt(np.diag(default.scale))
+    t = config.noise_t
+    return NoiseModel.from_sigmas(
+        sx if t is None else t,
+        sy if t is None else t,
+        sr if config.noise_r is None else config.noise_r,
+        config.noise_dof,
+    )
+
+
+def base_graph(config: GenerateConfig) -> PoseGraph:
+    """The kind's graph before GPS and outliers."""
+    if config.kind == "manhattan":
+        m = ManhattanConfig()
+        m = dataclasses.replace(m, n_poses=config.n or m.n_poses, noise=_noise(m.noise, config))
+        return generate_manhattan(m, config.seed)
+    if config.kind == "intel":
+        c = IntelConfig()
+        c = dataclasses.replace(c, n_poses=config.n or c.n_poses, noise=_noise(c.noise, config))
+        return generate_intel(c, config.seed)
+    from datasets.resimulate import resimulate_dataset
+
+    name = config.kind.split(":", 1)[1]
+    return resimulate_dataset(name, config.seed, config.n, config.noise_dof, config.data_dir)
+
+
+def generate(config: GenerateConfig | str, **changes: object) -> PoseGraph:
+    """A generated graph with truth, labels and the configured GPS and outliers.
+
+    `generate("intel", seed=3)` is `generate(GenerateConfig(kind="intel", seed=3))`.
+    """
+    if isinstance(config, str):
+        config = GenerateConfig(kind=config, **changes)  # type: ignore[arg-type]
+    elif changes:
+        config = dataclasses.replace(config, **changes)  # type: ignore[arg-type]
+    graph = base_graph(config)
+    rngs = streams(config.seed, 5)
+    outlier_config = config.outlier_config()
+    if outlier_config is not None:
+        graph = inject_outliers(graph, outlier_config, rngs[_OUTLIER_STREAM])
+    gps_config = config.gps_config()
+    if gps_config is not None:
+        graph = attach_gps(graph, gps_config, rngs[_GPS_STREAM])
+    return graph
+
+
+def dead_reckoning(graph: PoseGraph) -> FloatArray:
+    """Poses composed along the odometry edges (a spanning tree of the non-outlier edges where
+    the odometry does not reach), starting at the true first pose when there is a truth."""
+    kinds = graph.kinds()
+    odometry = graph.with_edges(kinds == EdgeKind.ODOMETRY)
+    tree = odometry if odometry.components()[0] == 1 else graph.with_edges(
+        kinds != EdgeKind.OUTLIER
+    )
+    poses = spanning_tree_guess(tree.replace(initial=None), root=0)
+    if graph.truth is not None:
+        poses = se2.compose(graph.truth[0], poses)
+    return poses
+
+
+def write_outputs(prefix: str | Path, graph: PoseGraph) -> dict[str, Path]:
+    """Write PREFIX.g2o, PREFIX.truth.csv, PREFIX.gps.csv (with GPS), PREFIX.labels.csv."""
+    from linslam.io import write_g2o, write_gps_csv, write_labels_csv, write_trajectory_csv
+
+    base = str(prefix)
+    paths = {
+        "graph": Path(base + ".g2o"),
+        "truth": Path(base + ".truth.csv"),
+        "labels": Path(base + ".labels.csv"),
+    }
+    write_g2o(paths["graph"], graph, dead_reckoning(graph))
+    if graph.truth is not None:
+        write_trajectory_csv(paths["truth"], graph.ids, graph.truth)
+    else:
+        del paths["truth"]
+    write_labels_csv(paths["labels"], graph.kinds())
+    if graph.gps is not None:
+        paths["gps"] = Path(base + ".gps.csv")
+        gps = graph.gps
+        write_gps_csv(paths["gps"], graph.ids[gps.node], gps.lat, gps.lon, gps.sigma_m)
+    return paths
+
+
+def config_from_cli(kind: str, **options: object) -> GenerateConfig:
+    """A `GenerateConfig` from command-line or TOML options.
+
+    Options that are None keep their defaults; an unknown option name is an `InputError` that
+    lists the known ones.
+    """
+    known = {f.name for f in dataclasses.fields(GenerateConfig)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise InputError(
+            f"unknown generator option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+        )
+    given = {k: v for k, v in options.items() if v is not None}
+    try:
+        return GenerateConfig(kind=kind, **given)  # type: ignore[arg-type]
+    except TypeError as err:
+        raise InputError(f"generator options: {err}") from None

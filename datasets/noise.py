@@ -1,0 +1,142 @@
+"""Measurement noise for generated graphs: Gaussian or heavy-tailed (Student-t) on SE(2).
+
+Convention (one for the whole package): an error `e = (e_x, e_y, e_theta)` is a tangent-space
+perturbation on the right, and the noisy measurement of the true relative pose `T_i_j` is
+
+    z = T_i_j * Exp(-e)            (`perturb`)
+
+so that the cost's residual at the truth, `Logmap(z^-1 * T_i_j)` (`linslam.cost.edge_residuals`),
+is exactly `e` (as long as |e_theta| < pi). The information written on the edge is the inverse
+of the covariance of `e`, so at the truth `sum e^T I e` over m edges follows chi2(3m) for
+Gaussian noise.
+
+Student-t noise is the multivariate t: `e = L g / sqrt(w / dof)` with `g ~ N(0, I3)`,
+`w ~ chi2(dof)` drawn once per edge (one bad scan match spoils all three components of an edge)
+and `L L^T = S` the configured scale matrix. Its covariance is `S dof / (dof - 2)` for dof > 2,
+and `information()` returns the inverse of that, so the written information matches the noise
+actually drawn. For dof <= 2 the covariance is infinite; `information()` then returns `S^-1`,
+the information of the scale (the best a front-end could claim).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from linslam import se2
+from linslam.errors import InputError
+
+FloatArray = NDArray[np.float64]
+
+
+def _check_spd(S: FloatArray, what: str) -> None:
+    if S.shape[-2:] != (3, 3) or not np.all(np.isfinite(S)):
+        raise InputError(f"{what} must be finite 3x3 matrices")
+    if np.abs(S - np.swapaxes(S, -1, -2)).max() > 1e-12 * max(np.abs(S).max(), 1e-300):
+        raise InputError(f"{what} must be symmetric")
+    if np.linalg.eigvalsh(S)[..., 0].min() <= 0:
+        raise InputError(f"{what} must be positive definite")
+
+
+def variance_factor(dof: float | None) -> float:
+    """Covariance / scale^2 of the noise: 1 for Gaussian, dof/(dof-2) for Student-t, dof > 2."""
+    if dof is None:
+        return 1.0
+    if dof <= 2:
+        return 1.0  # infinite covariance: the information of the scale is used (module doc)
+    return dof / (dof - 2.0)
+
+
+def whitened(rng: np.random.Generator, m: int, dof: float | None = None) -> FloatArray:
+    """(m, 3) standard draws: N(0, I3), or the multivariate t with identity scale."""
+    g = rng.standard_normal((m, 3))
+    if dof is None:
+        return g
+    w = rng.chisquare(dof, size=m)
+    return g / np.sqrt(w / dof)[:, None]
+
+
+def draw_with_scale(
+    rng: np.random.Generator, scale: ArrayLike, dof: float | None = None
+) -> FloatArray:
+    """(m, 3) errors with per-edge scale matrices `scale` (m, 3, 3) (the covariance if Gaussian)."""
+    S = np.asarray(scale, dtype=np.float64)
+    L = np.linalg.cholesky(S)
+    w = whitened(rng, S.shape[0], dof)
+    return np.einsum("mij,mj->mi", L, w)
+
+
+def information_for(scale: ArrayLike, dof: float | None = None) -> FloatArray:
+    """Information matching `draw_with_scale(rng, scale, dof)`: inverse covariance, (m, 3, 3)."""
+    S = np.asarray(scale, dtype=np.float64)
+    info = np.asarray(np.linalg.inv(S), dtype=np.float64) / variance_factor(dof)
+    return np.asarray(0.5 * (info + np.swapaxes(info, -1, -2)), dtype=np.float64)
+
+
+def perturb(T_i_j: ArrayLike, e: ArrayLike) -> FloatArray:
+    """Noisy measurements z = T_i_j * Exp(-e): the cost residual at the truth is exactly e."""
+    return se2.compose(T_i_j, se2.exp(-np.asarray(e, dtype=np.float64)))
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Noise on every edge of a generated graph (order x, y, theta; metres and radians)."""
+
+    covariance: tuple[tuple[float, float, float], ...] = (
+        (0.02**2, 0.0, 0.0),
+        (0.0, 0.02**2, 0.0),
+        (0.0, 0.0, 0.02**2),
+    )
+    """The 3x3 covariance of a Gaussian error; for Student-t, its scale matrix S."""
+    dof: float | None = None
+    """Degrees of freedom of a heavy-tailed Student-t error; None means Gaussian."""
+
+    def __post_init__(self) -> None:
+        S = np.asarray(self.covariance, dtype=np.float64)
+        if S.shape != (3, 3):
+            raise InputError(f"noise covariance must be 3x3, got shape {S.shape}")
+        _check_spd(S, "noise covariance")
+        if self.dof is not None and not (np.isfinite(self.dof) and self.dof > 0):
+            raise InputError(f"Student-t dof must be > 0, got {self.dof!r}")
+        object.__setattr__(self, "covariance", tuple(tuple(float(v) for v in r) for r in S))
+
+    @classmethod
+    def from_sigmas(
+        cls, sigma_x: float, sigma_y: float, sigma_theta: float, dof: float | None = None
+    ) -> NoiseModel:
+        """Independent errors with standard deviations (for Student-t: scales) per component."""
+        for name, s in (("sigma_x", sigma_x), ("sigma_y", sigma_y), ("sigma_theta", sigma_theta)):
+            if not (np.isfinite(s) and s > 0):
+                raise InputError(f"noise {name} must be > 0, got {s!r}")
+        d = (float(sigma_x) ** 2, float(sigma_y) ** 2, float(sigma_theta) ** 2)
+        cov = ((d[0], 0.0, 0.0), (0.0, d[1], 0.0), (0.0, 0.0, d[2]))
+        return cls(cov, dof)
+
+    @property
+    def scale(self) -> FloatArray:
+        """The configured 3x3 matrix S (covariance if Gaussian, scale if Student-t)."""
+        return np.array(self.covariance, dtype=np.float64)
+
+    def covariance_matrix(self) -> FloatArray:
+        """Covariance of the errors actually drawn (S dof/(dof-2) for Student-t, dof > 2)."""
+        return self.scale * variance_factor(self.dof)
+
+    def information(self) -> FloatArray:
+        """3x3 information written on the edges: the inverse of `covariance_matrix()`."""
+        return information_for(self.scale[None], self.dof)[0]
+
+    def draw(self, rng: np.random.Generator, m: int) -> FloatArray:
+        """(m, 3) errors."""
+        L = np.linalg.cholesky(self.scale)
+        return whitened(rng, m, self.dof) @ L.T
+
+    def apply(
+        self, rng: np.random.Generator, T_i_j: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(measurements, information (m,3,3), errors) for true relative poses T_i_j (m, 3)."""
+        T = np.asarray(T_i_j, dtype=np.float64)
+        e = self.draw(rng, T.shape[0])
+        info = np.broadcast_to(self.information(), (T.shape[0], 3, 3)).copy()
+        return perturb(T, e), info, e

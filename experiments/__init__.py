@@ -1,0 +1,1 @@
+"""Experiment configs (TOML) and the runner that turns them into tidy results."""

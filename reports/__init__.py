@@ -1,0 +1,1 @@
+"""Tables (Markdown, CSV, LaTeX) and figures (PNG, PDF) from results files."""

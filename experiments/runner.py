@@ -156,7 +156,9 @@ def run_experiment(
         try:
             from dask.distributed import Client
         except ImportError:
-            raise InputError("--scheduler needs dask.distributed (pip install distributed)") from None
+            raise InputError(
+                "--scheduler needs dask.distributed (pip install distributed)"
+            ) from None
         client = Client(scheduler)
         futures = [client.submit(run_trial, t, spec.name, str(out), pure=False) for t in todo]
         for fut in futures:

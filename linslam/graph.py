@@ -206,7 +206,7 @@ class PoseGraph:
         return np.sort(np.bincount(labels))[::-1]
 
     def duplicate_edges(self) -> IntArray:
-        """Indices of edges that repeat an earlier edge exactly (same pair, measurement, information)."""
+        """Indices of edges repeating an earlier edge exactly (pair, measurement, information)."""
         if self.n_edges == 0:
             return np.zeros(0, dtype=np.int64)
         rows = np.concatenate(

@@ -49,7 +49,9 @@ _REGISTRY: dict[str, Method] = {}
 _loaded = False
 
 
-def register(name: str, solve: SolveFn, default_config: Callable[[], Any], description: str) -> None:
+def register(
+    name: str, solve: SolveFn, default_config: Callable[[], Any], description: str
+) -> None:
     """Register a back-end under `name` (re-registering the same name replaces it)."""
     _REGISTRY[name] = Method(name, solve, default_config, description)
 

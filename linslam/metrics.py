@@ -65,7 +65,9 @@ class TrajectoryError:
     """Scale of the alignment (1 for SE(2)); for Sim(2) the scale error is |scale - 1|."""
 
 
-def trajectory_error(poses_est: Array, poses_ref: Array, with_scale: bool = False) -> TrajectoryError:
+def trajectory_error(
+    poses_est: Array, poses_ref: Array, with_scale: bool = False
+) -> TrajectoryError:
     """ATE and rotation error after an SE(2) (or Sim(2)) alignment of est onto ref."""
     al = align(poses_est, poses_ref, with_scale)
     aligned = al.apply(poses_est)
@@ -84,4 +86,5 @@ def relative_pose_error(poses_est: Array, poses_ref: Array, delta: int = 1) -> t
     e = se2.between(poses_est[:-delta], poses_est[delta:])
     r = se2.between(poses_ref[:-delta], poses_ref[delta:])
     d = se2.between(r, e)
-    return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), float(np.sqrt(np.mean(d[:, 2] ** 2)))
+    trans = float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)))
+    return trans, float(np.sqrt(np.mean(d[:, 2] ** 2)))

@@ -118,7 +118,7 @@ def from_complex(position: ArrayLike, rotation: ArrayLike) -> Array:
 
 
 def adjoint(T: ArrayLike) -> Array:
-    """Adjoint matrices Ad(T) of shape (..., 3, 3): Ad(T) xi = log(T exp(xi) T^-1) to first order."""
+    """Adjoint matrices Ad(T), shape (..., 3, 3): Ad(T) xi = log(T exp(xi) T^-1) to first order."""
     p = np.asarray(T, dtype=np.float64)
     c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
     A = np.zeros(p.shape[:-1] + (3, 3))

@@ -36,9 +36,8 @@ def summarise(frame: pd.DataFrame) -> pd.DataFrame:
     grouped = ok.groupby(["graph", "method"], sort=False)
     table = grouped[list(METRICS)].median()
     table["trials"] = frame.groupby(["graph", "method"], sort=False).size()
-    table["failed"] = (
-        frame.assign(f=frame["status"] == "failed").groupby(["graph", "method"], sort=False)["f"].sum()
-    )
+    failed = frame.assign(failed=frame["status"] == "failed")
+    table["failed"] = failed.groupby(["graph", "method"], sort=False)["failed"].sum()
     fastest = table.groupby(level="graph")["solve_s"].transform("min")
     table["solve_vs_fastest"] = table["solve_s"] / fastest.replace(0, np.nan)
     return table.reset_index()

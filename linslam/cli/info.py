@@ -1,4 +1,4 @@
-"""`linslam info GRAPH`: counts, components, loop closures, duplicates, coincident virtual points."""
+"""`linslam info GRAPH`: counts, components, loop closures, duplicates, coincident points."""
 
 from __future__ import annotations
 

@@ -79,7 +79,8 @@ def test_duplicate_edges_found():
     i, j, z, info = chain()
     g = PoseGraph(4, np.r_[i, 1], np.r_[j, 2], np.r_[z, z[1:2]], np.r_[info, info[1:2]])
     assert list(g.duplicate_edges()) == [3]
-    parallel = PoseGraph(4, np.r_[i, 1], np.r_[j, 2], np.r_[z, z[1:2] + 0.01], np.r_[info, info[:1]])
+    z_other = np.r_[z, z[1:2] + 0.01]
+    parallel = PoseGraph(4, np.r_[i, 1], np.r_[j, 2], z_other, np.r_[info, info[:1]])
     assert len(parallel.duplicate_edges()) == 0
     assert g.with_edges(np.array([True, True, True, False])).n_edges == 3
 

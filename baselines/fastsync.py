@@ -1,0 +1,162 @@
+"""FAST-Sync (`gtsam.fastSyncPose2`): the sparse chordal relaxation of SE(2) synchronisation.
+
+FAST-Sync solves, for every edge, min |X_j - X_i Z_ij|_F^2 / sigma_ij^2 over unconstrained 3x3
+matrices X, fixes the last key of its elimination ordering to the identity, and then projects
+each X to SE(2) (closest rotation, translation kept). Per edge the chordal residual is
+|R_j - R_i R_ij|_F^2 + |t_j - t_i - R_i t_ij|^2 ~ 2 dtheta^2 + |dt|^2: the two columns of the
+rotation act like two virtual points at distance 1 along the pose's axes, which is the linear
+back-end's virtual-point construction with axis length L = 1.
+
+GTSAM accepts only isotropic noise (`noiseModel.Isotropic`), one sigma per edge. The sigma is
+chosen from the edge's information after translation scaling (`sigma_rule`):
+
+- `geometric` (default): sigma = det(I)^(-1/6), the inverse square root of the geometric mean
+  of the information's eigenvalues: the isotropic model whose uncertainty ellipsoid has the
+  same volume; invariant to the basis and to rotating the frame.
+- `trace`: sigma = sqrt(3 / trace(I)), from the arithmetic mean eigenvalue (dominated by the
+  most certain component).
+- `unit`: sigma = 1 for every edge (all edges equal).
+
+On graphs whose edges all share one information matrix (intel, manhattan) the rule only sets a
+global weight and does not change the result; what matters there is `translation_scale` s:
+translations are multiplied by s before the sync and divided by s after, which weights
+translation against rotation by s^2 in the chordal cost. It corresponds to the linear
+back-end's axis length L = 1/s (s = 1: GTSAM as is). `translation_scale=none` picks the s
+that makes the chordal weighting match the information's: 2 I_tt / s^2 = I_thth with the
+medians of the translation (mean of the xx and yy entries) and rotation information.
+
+The result depends on the ordering (its last key is the gauge of the relaxation, which is only
+invariant to rigid motions), so the ordering is part of the config. A prior on `graph.anchor`
+left-aligns the result (it does not enter the relaxation). GPS fixes are not used.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+from baselines.gtsam_graph import (
+    AnchorPrior,
+    build_factor_graph,
+    isotropic_models,
+    poses_from_values,
+)
+from baselines.lago import anchor_pose
+from linslam.config import to_dict
+from linslam.cost import graph_cost
+from linslam.errors import SolverError
+from linslam.estimate import Estimate
+from linslam.graph import PoseGraph, require_connected
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FastSyncConfig:
+    """Options of `gtsam.fastSyncPose2` and how the isotropic noise is chosen."""
+
+    sigma_rule: Literal["geometric", "trace", "unit"] = "geometric"
+    """Isotropic sigma per edge from its (scaled) information: geometric (det^(-1/6)), trace
+    (sqrt(3/trace)) or unit (1)."""
+    translation_scale: float | None = 1.0
+    """Multiply translations by this before the sync and divide after (the linear back-end's
+    axis length is 1/scale); none: the information-matched scale sqrt(2 I_tt / I_thth)."""
+    ordering: Literal["METIS", "COLAMD", "NATURAL"] = "METIS"
+    """Elimination ordering; its last key is fixed to the identity (GTSAM default METIS)."""
+    prior_sigma: float = 1e-6
+    """Sigma of the prior on the anchor that left-aligns the result."""
+
+
+def information_matched_scale(information: FloatArray) -> float:
+    """The translation scale s with 2 I_tt / s^2 = I_thth (medians over the edges)."""
+    i_tt = float(np.median(0.5 * (information[:, 0, 0] + information[:, 1, 1])))
+    i_rr = float(np.median(information[:, 2, 2]))
+    return float(np.sqrt(2.0 * i_tt / i_rr))
+
+
+def scaled_information(information: FloatArray, scale: float) -> FloatArray:
+    """Information of the measurement with translations multiplied by `scale`."""
+    d = np.array([1.0 / scale, 1.0 / scale, 1.0])
+    return information * d[None, :, None] * d[None, None, :]
+
+
+def isotropic_sigmas(information: FloatArray, rule: str) -> FloatArray:
+    """One sigma per edge, shape (m,), by `rule` (see the module docstring)."""
+    if rule == "geometric":
+        return np.linalg.det(information) ** (-1.0 / 6.0)
+    if rule == "trace":
+        return np.sqrt(3.0 / np.trace(information, axis1=1, axis2=2))
+    if rule == "unit":
+        return np.ones(len(information))
+    raise ValueError(f"unknown sigma rule {rule!r}")
+
+
+def fastsync_poses(graph: PoseGraph, config: FastSyncConfig) -> tuple[FloatArray, dict[str, Any]]:
+    """FAST-Sync's poses (n, 3) in the graph's units, and diagnostics."""
+    require_connected(graph, "fastsync")
+    if graph.n_edges == 0:
+        raise SolverError("fastsync: the graph has no edges")
+    t0 = time.perf_counter()
+    scale = config.translation_scale
+    if scale is None:
+        scale = information_matched_scale(graph.information)
+    if not scale > 0:
+        raise SolverError(f"fastsync: translation_scale must be positive, got {scale}")
+    meas = graph.measurement.copy()
+    meas[:, :2] *= scale
+    sigma = isotropic_sigmas(scaled_information(graph.information, scale), config.sigma_rule)
+    pose_a = anchor_pose(graph)
+    pose_a[:2] *= scale
+    prior = AnchorPrior(graph.anchor, pose_a, config.prior_sigma)
+    fg, _ = build_factor_graph(graph, isotropic_models(sigma), prior, measurement=meas)
+    t1 = time.perf_counter()
+    ordering = getattr(gtsam.Ordering.OrderingType, config.ordering)
+    try:
+        values = gtsam.fastSyncPose2(fg, ordering)
+    except RuntimeError as err:
+        raise SolverError(f"fastsync failed: {' '.join(str(err).split())}") from err
+    t2 = time.perf_counter()
+    poses = poses_from_values(values, graph.n_poses).copy()
+    poses[:, :2] /= scale
+    diag: dict[str, Any] = {
+        "translation_scale": float(scale),
+        "sigma_min": float(sigma.min()),
+        "sigma_max": float(sigma.max()),
+        "build_s": t1 - t0,
+        "fastsync_s": t2 - t1,
+    }
+    if graph.gps is not None and len(graph.gps):
+        diag["gps_ignored"] = len(graph.gps)
+    return poses, diag
+
+
+def solve_fastsync(
+    graph: PoseGraph, config: FastSyncConfig | None = None, *, method: str = "fastsync"
+) -> Estimate:
+    """FAST-Sync as a back-end: a direct method; cost is the Gaussian edge cost."""
+    config = config or FastSyncConfig()
+    poses, diag = fastsync_poses(graph, config)
+    cost = graph_cost(graph, poses)
+    diag["edge_cost"] = cost
+    return Estimate(
+        poses=poses,
+        method=method,
+        config=to_dict(config),
+        setup_s=diag["build_s"],
+        solve_s=diag["fastsync_s"],
+        phases={"build": diag["build_s"], "fastsync": diag["fastsync_s"]},
+        iterations=0,
+        cost=cost,
+        cost_history=(),
+        status="ok",
+        message=(
+            f"FAST-Sync ({config.sigma_rule} sigma, "
+            f"translation scale {diag['translation_scale']:.4g})"
+        ),
+        diagnostics=diag,
+    )

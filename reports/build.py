@@ -32,12 +32,13 @@ def load_results(results_dir: str | Path) -> pd.DataFrame:
 
 def summarise(frame: pd.DataFrame) -> pd.DataFrame:
     """Medians per (graph, method) over successful trials, with counts and time ratios."""
-    ok = frame[frame["status"] != "failed"]
-    grouped = ok.groupby(["graph", "method"], sort=False)
-    table = grouped[list(METRICS)].median()
-    table["trials"] = frame.groupby(["graph", "method"], sort=False).size()
+    keys = ["graph", "method"]
     failed = frame.assign(failed=frame["status"] == "failed")
-    table["failed"] = failed.groupby(["graph", "method"], sort=False)["failed"].sum()
+    table = failed.groupby(keys, sort=False).agg(
+        trials=("status", "size"), failed=("failed", "sum")
+    )
+    ok = frame[frame["status"] != "failed"]
+    table = table.join(ok.groupby(keys, sort=False)[list(METRICS)].median())
     fastest = table.groupby(level="graph")["solve_s"].transform("min")
     table["solve_vs_fastest"] = table["solve_s"] / fastest.replace(0, np.nan)
     return table.reset_index()

@@ -86,7 +86,10 @@ def test_against_gtsam(a, b):
     assert close(se2.compose(a, b)[0], np.array([c.x(), c.y(), c.theta()]))
     r = ga.between(gb)
     assert close(se2.between(a, b)[0], np.array([r.x(), r.y(), r.theta()]))
-    assert np.allclose(se2.log(a)[0], gtsam.Pose2.Logmap(ga), atol=1e-8)
+    ours, theirs = se2.log(a)[0], gtsam.Pose2.Logmap(ga)
+    assert abs(se2.wrap_angle(ours[2] - theirs[2])) < 1e-9
+    if abs(theirs[2]) < np.pi - 1e-6:  # at theta = +-pi both signs are logarithms
+        assert np.allclose(ours[:2], theirs[:2], atol=1e-8)
     e = gtsam.Pose2.Expmap(a[0])
     assert close(se2.exp(a)[0], np.array([e.x(), e.y(), e.theta()]))
     assert np.allclose(se2.adjoint(a)[0], ga.AdjointMap(), atol=1e-12)

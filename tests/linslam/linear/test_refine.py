@@ -1,0 +1,124 @@
+"""The refinements beyond the paper: the linear position solve and the Gauss-Newton step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linslam import se2
+from linslam.cost import graph_cost
+from linslam.linear.refine import (
+    gauss_newton_delta,
+    gauss_newton_step,
+    refine_positions_linear,
+    right_jacobian,
+)
+from tests.linslam.linear.builders import grid_with_loops, tree_with_chords
+
+
+def correlated_information(rng: np.random.Generator, m: int) -> np.ndarray:
+    X = rng.normal(size=(m, 3, 3)) * np.array([0.1, 0.1, 0.03])[:, None]
+    cov = X @ X.transpose(0, 2, 1) + np.diag([1e-3, 1e-3, 1e-4])
+    return np.linalg.inv(cov)
+
+
+def test_right_jacobian_by_finite_differences():
+    rng = np.random.default_rng(0)
+    xi = np.concatenate([rng.normal(size=(20, 3)), [[0.3, -0.2, 1e-6], [1.0, 2.0, 0.0]]])
+    J = right_jacobian(xi)
+    h = 1e-6
+    for a in range(3):
+        d = np.zeros(3)
+        d[a] = h
+        # Exp(xi + d) = Exp(xi) Exp(Jr d)  =>  Jr[:, a] = Log(Exp(xi)^-1 Exp(xi + d)) / h
+        col = se2.log(se2.between(se2.exp(xi), se2.exp(xi + d))) / h
+        assert np.allclose(col, J[:, :, a], atol=1e-5)
+
+
+def test_right_jacobian_inverse_is_gtsams_logmap_derivative():
+    gtsam = pytest.importorskip("gtsam")
+    # (away from omega = 0, where GTSAM switches to a first-order formula that drops the
+    # +-omega/2 terms; the finite-difference test above covers that region)
+    rng = np.random.default_rng(1)
+    xi = np.concatenate([rng.normal(size=(10, 3)), [[0.5, 0.1, 1e-3]]])
+    Jinv = np.linalg.inv(right_jacobian(xi))
+    for k in range(len(xi)):
+        assert np.allclose(Jinv[k], gtsam.Pose2.LogmapDerivative(xi[k]), atol=1e-9)
+
+
+def test_linear_refinement_is_exact_on_noise_free_data():
+    rng = np.random.default_rng(2)
+    g = tree_with_chords(40, 30, rng, information=correlated_information(rng, 69))
+    theta = g.truth[:, 2]
+    p = refine_positions_linear(g, theta, 3, complex(g.truth[3, 0], g.truth[3, 1]))
+    assert np.abs(p - se2.position_complex(g.truth)).max() < 1e-10
+
+
+def conditional_residuals(graph, theta, xy):
+    """The refinement's whitened residuals written out directly, edge by edge."""
+    out = []
+    for e in range(graph.n_edges):
+        i, j = graph.i[e], graph.j[e]
+        z, info = graph.measurement[e], graph.information[e]
+        Ri = se2.to_matrix([0, 0, theta[i]])[:2, :2]
+        Rz = se2.to_matrix([0, 0, z[2]])[:2, :2]
+        e_t = Rz.T @ (Ri.T @ (xy[j] - xy[i]) - z[:2])
+        e_r = se2.wrap_angle(theta[j] - theta[i] - z[2])
+        r = e_t + np.linalg.solve(info[:2, :2], info[:2, 2]) * e_r
+        out.append(np.linalg.cholesky(info[:2, :2]).T @ r)
+    return np.concatenate(out)
+
+
+def test_linear_refinement_minimises_the_conditional_objective():
+    """Against a dense least-squares solve of the same objective written independently."""
+    rng = np.random.default_rng(3)
+    n = 15
+    g = tree_with_chords(n, 12, rng, information=correlated_information(rng, 26), noise_rng=rng)
+    theta = g.truth[:, 2] + rng.normal(0, 0.05, n)
+    anchor = 4
+    p = refine_positions_linear(g, theta, anchor, 0j)
+    free = [k for k in range(n) if k != anchor]
+    xy0 = np.zeros((n, 2))
+    r0 = conditional_residuals(g, theta, xy0)
+    J = np.zeros((len(r0), 2 * len(free)))
+    for c, (k, a) in enumerate((k, a) for k in free for a in range(2)):
+        xy = xy0.copy()
+        xy[k, a] = 1.0
+        J[:, c] = conditional_residuals(g, theta, xy) - r0  # the residual is affine
+    x, *_ = np.linalg.lstsq(J, -r0, rcond=None)
+    ref = np.zeros(n, dtype=complex)
+    ref[free] = x[0::2] + 1j * x[1::2]
+    assert np.abs(p - ref).max() < 1e-9
+
+
+def gtsam_delta(graph, poses, anchor):
+    import gtsam
+
+    fg = gtsam.NonlinearFactorGraph()
+    for e in range(graph.n_edges):
+        z = gtsam.Pose2(*graph.measurement[e])
+        noise = gtsam.noiseModel.Gaussian.Information(graph.information[e])
+        fg.add(gtsam.BetweenFactorPose2(int(graph.i[e]), int(graph.j[e]), z, noise))
+    prior = gtsam.noiseModel.Isotropic.Sigma(3, 1e-9)
+    fg.add(gtsam.PriorFactorPose2(anchor, gtsam.Pose2(*poses[anchor]), prior))
+    values = gtsam.Values()
+    for k, p in enumerate(poses):
+        values.insert(k, gtsam.Pose2(*p))
+    delta = fg.linearize(values).optimize()
+    return np.array([delta.at(k) for k in range(len(poses))]), fg, values
+
+
+def test_gauss_newton_step_is_gtsams():
+    pytest.importorskip("gtsam")
+    rng = np.random.default_rng(4)
+    g = grid_with_loops(4, 5, noise_rng=rng)
+    g = g.replace(information=correlated_information(rng, g.n_edges))
+    start = se2.compose(g.truth, se2.exp(rng.normal(0, [0.1, 0.1, 0.05], (g.n_poses, 3))))
+    start[0] = g.truth[0]
+    ours = gauss_newton_delta(g, start, 0)
+    ref, fg, values = gtsam_delta(g, start, 0)
+    assert np.abs(ours - ref).max() < 1e-7
+    assert graph_cost(g, start) == pytest.approx(fg.error(values), rel=1e-9)
+    new, before, after = gauss_newton_step(g, start, 0)
+    assert after < before
+    assert np.all(new[0] == start[0])

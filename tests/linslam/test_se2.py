@@ -89,7 +89,10 @@ def test_against_gtsam(a, b):
     ours, theirs = se2.log(a)[0], gtsam.Pose2.Logmap(ga)
     assert abs(se2.wrap_angle(ours[2] - theirs[2])) < 1e-9
     if abs(theirs[2]) < np.pi - 1e-6:  # at theta = +-pi both signs are logarithms
-        assert np.allclose(ours[:2], theirs[:2], atol=1e-8)
+        # GTSAM evaluates (1 - cos w) / w without a series, losing ~eps / |w| relative
+        # accuracy at small angles; ours uses the series there, so allow GTSAM's error only
+        cancellation = 2.3e-16 / max(abs(theirs[2]), 1e-300) * np.abs(a[0, :2]).max()
+        assert np.allclose(ours[:2], theirs[:2], atol=1e-8 + 4 * cancellation)
     e = gtsam.Pose2.Expmap(a[0])
     assert close(se2.exp(a)[0], np.array([e.x(), e.y(), e.theta()]))
     assert np.allclose(se2.adjoint(a)[0], ga.AdjointMap(), atol=1e-12)

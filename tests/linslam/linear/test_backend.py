@@ -14,6 +14,7 @@ from linslam.graph import PoseGraph
 from linslam.linear.backend import solve_anchored, solve_linear
 from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
 from linslam.linear.equations import build_edge_equations, substitute_nodes
+from linslam.linear.equations import stack as stack_systems
 from linslam.linear.sparse_solve import cholmod_available
 from linslam.methods import get_method, solve
 from linslam.metrics import trajectory_error
@@ -255,3 +256,25 @@ def test_a_shared_stage_gives_the_same_estimate_as_a_full_solve():
         assert np.array_equal(finish_linear(g, cfg, stage).poses, solve_linear(g, cfg).poses)
     with pytest.raises(ValueError, match="axis_length"):
         finish_linear(g, dataclasses.replace(base, axis_length=1.0), stage)
+
+
+def test_inhomogeneous_equations_give_an_affine_solution_in_rho():
+    """With a constant term (an absolute position, as GPS may add) v(rho) = v0 + rho v1, and
+    for every rho it is the dense least-squares solution with the anchor at (L rho, i L rho)."""
+    rng = np.random.default_rng(11)
+    g = tree_with_chords(20, 15, rng, noise_rng=rng)
+    L, anchor = 2.0, 0
+    E = sp.csr_matrix(([1.0, 1.0], ([0, 1], [5, 9])), shape=(2, g.n_poses))
+    extra = substitute_nodes(E, np.array([3.0 + 1j, -2.0 + 4j]), np.array([5.0, 5.0]))
+    system = stack_systems(build_edge_equations(g, L, "division_free"), extra)
+    sol = solve_anchored(system, anchor, L)
+    assert np.abs(sol.virtual0).max() > 0
+    A = system.matrix.toarray()
+    fixed = [2 * anchor, 2 * anchor + 1]
+    keep = np.setdiff1d(np.arange(A.shape[1]), fixed)
+    sw = np.sqrt(system.weight)
+    for rho in (0.5, 1.0, 2.0):
+        b = system.rhs - A[:, fixed] @ np.array([L * rho, 1j * L * rho])
+        x, *_ = np.linalg.lstsq(sw[:, None] * A[:, keep], sw * b, rcond=None)
+        v = sol.virtual0 + rho * sol.virtual1
+        assert np.abs(v[keep] - x).max() <= 1e-9 * np.abs(x).max()

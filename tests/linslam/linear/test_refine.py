@@ -119,6 +119,24 @@ def test_gauss_newton_step_is_gtsams():
     ref, fg, values = gtsam_delta(g, start, 0)
     assert np.abs(ours - ref).max() < 1e-7
     assert graph_cost(g, start) == pytest.approx(fg.error(values), rel=1e-9)
-    new, before, after = gauss_newton_step(g, start, 0)
-    assert after < before
+    new, before, after, alpha = gauss_newton_step(g, start, 0)
+    assert after < before and alpha == 1.0
     assert np.all(new[0] == start[0])
+    assert after == pytest.approx(graph_cost(g, new))
+
+
+def test_gauss_newton_step_is_halved_until_the_cost_drops():
+    rng = np.random.default_rng(5)
+    g = grid_with_loops(4, 5, noise_rng=rng)
+    # rotations far off: the full step overshoots
+    start = se2.compose(g.truth, se2.exp(rng.normal(0, [0.5, 0.5, 0.8], (g.n_poses, 3))))
+    start[0] = g.truth[0]
+    delta = gauss_newton_delta(g, start, 0)
+    full = graph_cost(g, se2.compose(start, se2.exp(delta)))
+    new, before, after, alpha = gauss_newton_step(g, start, 0)
+    assert before == pytest.approx(graph_cost(g, start))
+    if full < before:
+        assert alpha == 1.0
+    else:
+        assert 0 < alpha < 1 and after < before
+        assert np.allclose(new, se2.compose(start, se2.exp(alpha * delta)))

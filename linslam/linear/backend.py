@@ -1,0 +1,279 @@
+"""`solve_linear(graph, config)`: the linear virtual-coordinate back-end as a list of steps.
+
+1. build: Procedures 1-4, two complex equations per edge on the 2n virtual points;
+2. factorize: the gauge is fixed by the anchor's frame, p_a = 0, p_ax = L rho, p_ay = i L rho,
+   so its two columns move to the right-hand side; the weighted normal matrix
+   A_sub^H W A_sub of the remaining 2n - 2 unknowns is formed and factored;
+3. solve: v(rho) = v0 + rho v1 (v0 = 0 unless some equation has a constant term, as GPS
+   equations may), with one step of iterative refinement against the least-squares residual
+   (the normal equations square the condition number: with L = 0.1 on a 25-pose chain the
+   plain solve is off by 4e-8, the refined one by 1e-12); node positions follow by the exact
+   substitution p_i = (p_iy - i p_ix)/(1 - i);
+4. scale: Procedure 7 picks rho;
+5. rotations: Procedure 9 (or arg(p_ix - p_i));
+6. refinement (beyond the paper): optional second linear solve, optional Gauss-Newton step.
+
+The output is put in the graph's frame: the anchor gets the pose the file gives it
+(`graph.initial[anchor]`), or the identity when the file has no poses. Registered as `linear`
+(the paper preset), `linear-paper` and `linear-best`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from linslam import se2
+from linslam.config import to_dict
+from linslam.cost import graph_cost
+from linslam.errors import SolverError
+from linslam.estimate import Estimate
+from linslam.graph import PoseGraph, require_connected
+from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
+from linslam.linear.equations import (
+    COINCIDES_X,
+    COINCIDES_Y,
+    EquationSystem,
+    build_edge_equations,
+    node_positions,
+    stack,
+)
+from linslam.linear.refine import gauss_newton_step, refine_positions_linear
+from linslam.linear.rotations import rotations_direct, rotations_svd
+from linslam.linear.scale import choose_scale, scale_polynomial
+from linslam.linear.sparse_solve import Factorization, Solver, factorize, normal_matrix
+from linslam.methods import register
+
+ComplexArray = NDArray[np.complex128]
+
+
+@dataclass(frozen=True)
+class AnchoredSolution:
+    """The weighted least-squares virtual points as an affine function of rho."""
+
+    virtual0: ComplexArray
+    """v0 (2n,): the part independent of rho (zero for homogeneous equations)."""
+    virtual1: ComplexArray
+    """v1 (2n,): v(rho) = v0 + rho v1; the anchor's entries are L and iL."""
+    factorization: Factorization
+    """The factored normal matrix (for reuse and diagnostics)."""
+    factorize_s: float
+    solve_s: float
+
+
+def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
+    """The pose whose frame fixes the gauge; `SolverError` when out of range."""
+    a = graph.anchor if config.anchor is None else int(config.anchor)
+    if not 0 <= a < graph.n_poses:
+        raise SolverError(f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})")
+    return a
+
+
+def solve_anchored(
+    system: EquationSystem, anchor: int, axis_length: float, solver: Solver = "auto"
+) -> AnchoredSolution:
+    """Weighted least squares with the anchor's virtual points at (L rho, i L rho)."""
+    t0 = time.perf_counter()
+    size = system.n_virtual
+    fixed = np.array([2 * anchor, 2 * anchor + 1])
+    keep = np.ones(size, dtype=bool)
+    keep[fixed] = False
+    A = sp.csc_matrix(system.matrix)
+    A_sub = A[:, keep]
+    anchor_unit = np.array([axis_length, 1j * axis_length])
+    b1 = -(A[:, fixed] @ anchor_unit)  # the anchor's columns moved to the right, per unit rho
+    w = system.weight
+    M = normal_matrix(A_sub, w)
+    fact = factorize(M, solver, "linear: the virtual-point system")
+    t1 = time.perf_counter()
+    AhW = A_sub.conj().T @ sp.diags(w)
+    homogeneous = not np.any(system.rhs)
+    targets = b1[:, None] if homogeneous else np.stack([b1, system.rhs], axis=1)
+    rhs = AhW @ targets
+    x = np.asarray(fact.solve(np.asarray(rhs)))
+    # one step of iterative refinement on the least-squares residual: the normal equations
+    # square the condition number, the correction recovers what that loses
+    x = x + np.asarray(fact.solve(np.asarray(AhW @ (targets - A_sub @ x))))
+    v1 = np.zeros(size, dtype=np.complex128)
+    v0 = np.zeros(size, dtype=np.complex128)
+    v1[keep], v1[fixed] = x[:, 0], anchor_unit
+    if not homogeneous:
+        v0[keep] = x[:, 1]
+    if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
+        raise SolverError("linear: the virtual-point solve produced non-finite values")
+    return AnchoredSolution(v0, v1, fact, t1 - t0, time.perf_counter() - t1)
+
+
+@dataclass(frozen=True)
+class VirtualStage:
+    """Steps 1-3 (build, factorize, solve): everything that depends only on the equations."""
+
+    config: LinearConfig
+    """The config the stage was built with (its equation knobs are what matter)."""
+    anchor: int
+    system: EquationSystem
+    solution: AnchoredSolution
+    build_s: float
+
+
+#: the config fields a `VirtualStage` depends on
+STAGE_FIELDS = ("axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "anchor")
+
+
+def solve_virtual(
+    graph: PoseGraph, config: LinearConfig, extra: EquationSystem | None = None
+) -> VirtualStage:
+    """Build the equations (plus `extra`, e.g. GPS) and solve for v(rho) = v0 + rho v1."""
+    require_connected(graph, "linear")
+    anchor = anchor_index(graph, config)
+    t = time.perf_counter()
+    system = build_edge_equations(
+        graph, config.axis_length, config.equation_form, config.eps_thres, config.edge_variance
+    )
+    if extra is not None:
+        system = stack(system, extra)
+    build_s = time.perf_counter() - t
+    sol = solve_anchored(system, anchor, config.axis_length, config.solver)
+    return VirtualStage(config, anchor, system, sol, build_s)
+
+
+def solve_linear(
+    graph: PoseGraph,
+    config: LinearConfig,
+    extra: EquationSystem | None = None,
+    method: str = "linear",
+) -> Estimate:
+    """Run the linear back-end on `graph`; `extra` adds equations (GPS) on the same unknowns.
+
+    `method` is the name recorded in the `Estimate`.
+    """
+    return finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+
+
+def finish_linear(
+    graph: PoseGraph, config: LinearConfig, stage: VirtualStage, method: str = "linear"
+) -> Estimate:
+    """Steps 4-6 (scale, rotations, refinement) on a solved stage; the stage may be shared by
+    configs that differ only in those steps' knobs (as parameter sweeps do)."""
+    for name in STAGE_FIELDS:
+        if getattr(stage.config, name) != getattr(config, name):
+            raise ValueError(f"finish_linear: the stage was built with a different {name}")
+    anchor, system, sol = stage.anchor, stage.system, stage.solution
+    L = config.axis_length
+    phases = {"build": stage.build_s, "factorize": sol.factorize_s, "solve": sol.solve_s}
+
+    t = time.perf_counter()
+    J = scale_polynomial(graph, sol.virtual0, sol.virtual1, L, config.scale_terms)
+    choice = choose_scale(J)
+    virtual = sol.virtual0 + choice.rho * sol.virtual1
+    virtual_x, virtual_y = virtual[0::2], virtual[1::2]
+    positions = node_positions(virtual)
+    phases["scale"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if config.rotation == "svd":
+        theta = rotations_svd(graph, positions, virtual_x, virtual_y, L)
+    else:
+        theta = rotations_direct(positions, virtual_x)
+    phases["rotations"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    diagnostics: dict = {}
+    iterations = 0
+    message = f"rho = {choice.rho:.6g} ({choice.message})"
+    if config.position_refinement in ("linear", "gauss-newton"):
+        positions = refine_positions_linear(graph, theta, anchor, positions[anchor], config.solver)
+    poses = se2.from_complex(positions, np.exp(1j * theta))
+    if config.position_refinement == "gauss-newton":
+        poses, before, after, alpha = gauss_newton_step(graph, poses, anchor, config.solver)
+        accepted = alpha > 0
+        iterations = 1
+        diagnostics.update(
+            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alpha
+        )
+        message += f"; Gauss-Newton step x{alpha:g}" if accepted else "; Gauss-Newton step rejected"
+        message += f" (cost {before:.6g} -> {after:.6g})"
+    phases["refinement"] = time.perf_counter() - t
+
+    poses = to_graph_frame(graph, poses, anchor)
+    r = system.matrix @ virtual - system.rhs
+    diagnostics.update(
+        preset=preset_name(config),
+        anchor=anchor,
+        solver=sol.factorization.backend,
+        min_pivot=sol.factorization.min_pivot,
+        rho=choice.rho,
+        scale_message=choice.message,
+        scale_coefficients=choice.coefficients.tolist(),
+        scale_roots=[[float(z.real), float(z.imag)] for z in choice.roots],
+        scale_roots_real=choice.is_real.tolist(),
+        scale_J_at_roots=choice.J_at_roots.tolist(),
+        scale_J2_at_roots=choice.second_derivative.tolist(),
+        n_equations=system.n_equations,
+        n_degenerate=int(np.count_nonzero(system.degenerate)),
+        n_degenerate_x=int(np.count_nonzero(system.degenerate == COINCIDES_X)),
+        n_degenerate_y=int(np.count_nonzero(system.degenerate == COINCIDES_Y)),
+        residual_norm=float(np.sqrt(np.sum(system.weight * np.abs(r) ** 2))),
+        residual_rms=float(np.sqrt(np.mean(np.abs(r) ** 2))) if len(r) else 0.0,
+        virtual_x=virtual_x,
+        virtual_y=virtual_y,
+        virtual0=sol.virtual0,
+        virtual1=sol.virtual1,
+    )
+    setup_s = phases["build"]
+    return Estimate(
+        poses=poses,
+        method=method,
+        config=to_dict(config),
+        setup_s=setup_s,
+        solve_s=sum(v for k, v in phases.items() if k != "build"),
+        phases=phases,
+        iterations=iterations,
+        cost=graph_cost(graph, poses),
+        status="ok",
+        message=message,
+        diagnostics=diagnostics,
+    )
+
+
+def to_graph_frame(
+    graph: PoseGraph, poses: NDArray[np.float64], anchor: int
+) -> NDArray[np.float64]:
+    """Move `poses` rigidly so the anchor sits at the file's pose for it (else the identity)."""
+    target = graph.initial[anchor] if graph.initial is not None else np.zeros(3)
+    G = se2.compose(target, se2.inverse(poses[anchor]))
+    out = se2.compose(G, poses)
+    out[anchor] = target
+    return out
+
+
+def _named(name: str) -> Callable[[PoseGraph, LinearConfig], Estimate]:
+    def solve(graph: PoseGraph, config: LinearConfig) -> Estimate:
+        return solve_linear(graph, config, method=name)
+
+    return solve
+
+
+register(
+    "linear",
+    _named("linear"),
+    paper_preset,
+    "Linear virtual-coordinate back-end (Wu); defaults to the paper preset",
+)
+register(
+    "linear-paper",
+    _named("linear-paper"),
+    paper_preset,
+    "Linear virtual-coordinate back-end, the paper's method as written",
+)
+register(
+    "linear-best",
+    _named("linear-best"),
+    best_preset,
+    "Linear virtual-coordinate back-end, the most accurate knobs on generated graphs",
+)

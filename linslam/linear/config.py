@@ -1,0 +1,136 @@
+"""`LinearConfig`: every choice of the linear back-end as a named knob, and its two presets.
+
+`paper_preset()` is the paper's method as written. `best_preset()` is the combination a sweep
+over generated graphs found most accurate (see its docstring for how it was chosen).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+EquationForm = Literal["paper", "division_free"]
+EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
+ScaleTerms = Literal["J1+J2", "J1", "J2"]
+RotationMethod = Literal["svd", "direct"]
+PositionRefinement = Literal["none", "linear", "gauss-newton"]
+SolverName = Literal["auto", "cholmod", "scipy"]
+
+
+@dataclass(frozen=True)
+class LinearConfig:
+    """Configuration of the linear virtual-coordinate back-end (defaults: the paper's method)."""
+
+    axis_length: float = 1.0
+    """L, the distance of the virtual points i_x, i_y from node i along its local axes
+    (the paper: 1). A rotation error dtheta of a measurement moves j_x by L * dtheta and a
+    translation error dt moves it by dt, so L sets how much the equations weigh rotations."""
+
+    equation_form: EquationForm = "paper"
+    """How each triangle (i_x, i_y, k), k = j_x or j_y, becomes a complex equation.
+    "paper": p_iy - p_k = w (p_ix - p_k) with w = (z_iy - z_k)/(z_ix - z_k) computed as a
+    complex ratio, and the paper's degenerate cases (p_ix = p_k when |z_ix - z_k| < eps_thres,
+    p_iy = p_k when |z_iy - z_k| < eps_thres). "division_free": the same equation multiplied by
+    (z_ix - z_k), (z_iy - z_k) p_ix + (z_k - z_ix) p_iy + (z_ix - z_iy) p_k = 0, which needs no
+    degenerate case (beyond the paper)."""
+
+    edge_variance: EdgeVariance = "paper"
+    """How the variance of each equation (Sigma_1, weight = 1/variance) follows from the edge's
+    3x3 information matrix I (covariance C = I^-1). "paper": one scalar sigma^2 per edge used
+    for both of its equations; our reading of "a single variance for the entire pose
+    transformation" is the mean of the diagonal of C, (C_xx + C_yy + C_tt)/3. "unit": every
+    equation weighs 1 (ordinary least squares). "translation": sigma^2 = (C_xx + C_yy)/2, the
+    mean translation variance. "propagated": first-order propagation of the full C into each
+    equation's complex residual, E|r|^2 = |dr/dz_k|^2 (C_xx + C_yy + 2 L C_y,t + L^2 C_tt) for
+    k = j_x (with -2 L C_x,t for k = j_y); see `linslam.linear.variance` (beyond the paper)."""
+
+    scale_terms: ScaleTerms = "J1+J2"
+    """Which terms of Procedure 7's J(rho) fix the map scale rho: J1 (virtual axes of length L),
+    J2 (edge lengths |t_ij|) or both (the paper)."""
+
+    rotation: RotationMethod = "svd"
+    """How each frame's rotation is recovered. "svd": Procedure 9, registration of the
+    neighbours' and the virtual points' offsets (global) onto their measured local offsets,
+    with the reflection fix R = V diag(1, det(V U^T)) U^T. "direct": arg(p_ix - p_i)."""
+
+    position_refinement: PositionRefinement = "none"
+    """Steps after the paper's method (beyond the paper). "none": positions from the virtual
+    points. "linear": a second sparse linear solve for all positions given the recovered
+    rotations, p_j - p_i = R_i t_ij weighted by the translation block of the information
+    (conditioned on the rotation residual), anchor fixed. "gauss-newton": "linear", then one
+    Gauss-Newton step of the full SE(2) problem (GTSAM's objective) linearised at that
+    estimate, halved until it lowers the objective (at most 10 times, else not taken)."""
+
+    eps_thres: float = 1e-9
+    """epsilon_thres of Procedures 2-3, in the measurement's length unit: a virtual point j_x or
+    j_y closer than this to i_x (or i_y) in frame i counts as coincident. The default is far
+    above the rounding error of z_k = t + L r (about 1e-16 |t|) and far below any physical
+    separation; raise it (say 1e-3) to treat near-coincidences as coincidences too."""
+
+    solver: SolverName = "auto"
+    """Sparse solver for the normal equations: "cholmod" (scikit-sparse, the complex Hermitian
+    matrix factored directly), "scipy" (SuperLU), or "auto" (CHOLMOD when importable)."""
+
+    anchor: int | None = None
+    """Pose (0-based index) whose frame fixes the gauge: p_a = 0, p_ax = L rho, p_ay = i L rho.
+    None means the graph's anchor (its first FIXed pose, else pose 0)."""
+
+    def __post_init__(self) -> None:
+        if not self.axis_length > 0:
+            raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
+        if not self.eps_thres >= 0:
+            raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
+        if self.anchor is not None and self.anchor < 0:
+            raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
+
+
+def paper_preset() -> LinearConfig:
+    """The paper's method as written: paper equations, L = 1, one scalar variance per edge,
+    J1 + J2 scale, Procedure 9 rotations, no refinement."""
+    return LinearConfig()
+
+
+def best_preset() -> LinearConfig:
+    """The most accurate combination of knobs on generated graphs (beyond the paper).
+
+    Chosen by `python -m experiments.sweep_linear sweep --seeds 0 1 2 --noise 1 2 4`: all
+    1152 combinations of axis_length (0.3, 1, 3, 10, 30, 100, 300, 1000) x equation_form x
+    edge_variance x scale_terms x rotation x position_refinement on 18 generated graphs
+    (`datasets.generate`: manhattan, 3500 poses, and intel, 1728 poses; seeds 0-2; noise 1x,
+    2x, 4x each generator's default sigmas), ranked by the geometric mean of
+    ATE / ATE(GTSAM LM optimum), both against the truth after SE(2) alignment. Rule: among the
+    combinations within 1 % of the best geometric mean, the smallest worst case.
+
+    Figures (geometric means over the 18 graphs; manhattan / intel in brackets):
+    this preset 1.062 (1.121 / 1.006), worst graph 1.58, f/f* 1.148; the paper preset 27.07
+    (16.05 / 45.63), worst 77.6, f/f* 156; the best without the Gauss-Newton step
+    (L = 1000, position_refinement="linear") 1.234 (1.398 / 1.089). Accuracy grows with L up
+    to about 30 with either refinement (the virtual points then carry mostly rotation
+    information, and the positions come from the second solve); L = 100-1000 is within 0.4 %.
+
+    On these graphs every edge of a graph has the same information matrix, so the weighting
+    modes give identical estimates (except the paper form with scalar variances), and rho
+    cancels out of both refinements: equation_form, edge_variance and scale_terms were tied
+    and are set on principle, division_free (no degenerate case), propagated (the only mode
+    that accounts for per-edge information and for L) and the paper's J1 + J2.
+    """
+    return LinearConfig(
+        axis_length=30.0,
+        equation_form="division_free",
+        edge_variance="propagated",
+        position_refinement="gauss-newton",
+    )
+
+
+PRESETS = {"paper": paper_preset, "best": best_preset}
+
+
+def preset_name(config: LinearConfig) -> str:
+    """"paper" or "best" when `config` equals that preset (the anchor and solver aside),
+    else "custom"."""
+    c = dataclasses.replace(config, anchor=None, solver="auto")
+    for name, factory in PRESETS.items():
+        if dataclasses.replace(factory(), anchor=None, solver="auto") == c:
+            return name
+    return "custom"

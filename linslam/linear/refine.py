@@ -1,0 +1,169 @@
+"""Position refinements after the paper's method (BEYOND THE PAPER; `position_refinement`).
+
+"linear": given the rotations theta_i recovered by Procedure 9, the positions solve a second
+sparse linear least-squares problem, one 2-vector equation per edge,
+
+    R(theta_z)^T (R(theta_i)^T (p_j - p_i) - t_ij) + I_tt^-1 I_tr e_r = 0,   weight I_tt,
+
+which is GTSAM's objective 0.5 e^T I e with the rotations held fixed, to first order: e_t is
+the translation residual in the measured frame (where the information is expressed), e_r =
+wrap(theta_j - theta_i - theta_z) is fixed, and completing the square over e_t gives the shift
+I_tt^-1 I_tr e_r (zero for block-diagonal information). The anchor's position is fixed.
+
+"gauss-newton": then one Gauss-Newton step of the full SE(2) problem, e = Log(z^-1 T_i^-1 T_j)
+with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1)
+(the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
+linear estimate's rotations are far off, so the step is halved until GTSAM's objective
+decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
+assemble their normal matrices from per-edge blocks with one vectorised COO construction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from linslam import se2
+from linslam.cost import edge_residuals, graph_cost
+from linslam.graph import PoseGraph
+from linslam.linear.sparse_solve import Solver, factorize
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+
+def rotation_matrices(theta: FloatArray) -> FloatArray:
+    """R(theta), shape (..., 2, 2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def assemble_normal(
+    i: NDArray[np.int64],
+    j: NDArray[np.int64],
+    Ai: FloatArray,
+    Aj: FloatArray,
+    weight: FloatArray,
+    residual: FloatArray,
+    n: int,
+) -> tuple[sp.csc_matrix, FloatArray]:
+    """Normal equations of sum_e ||Ai_e x_i + Aj_e x_j + residual_e||^2_{weight_e}.
+
+    Blocks are (m, d, k) for d-dimensional residuals and k unknowns per node; returns
+    (H, g) with H = sum J^T W J (size n k) and g = sum J^T W r, so the step is -H^-1 g.
+    """
+    k = Ai.shape[2]
+    WAi, WAj = weight @ Ai, weight @ Aj
+    AiT, AjT = np.swapaxes(Ai, 1, 2), np.swapaxes(Aj, 1, 2)
+    blocks = {(0, 0): AiT @ WAi, (1, 1): AjT @ WAj, (0, 1): AiT @ WAj, (1, 0): AjT @ WAi}
+    node = (i, j)
+    rows, cols, vals = [], [], []
+    off = np.arange(k)
+    for (a, b), blk in blocks.items():
+        rows.append((k * node[a])[:, None, None] + off[None, :, None] + 0 * off[None, None, :])
+        cols.append((k * node[b])[:, None, None] + off[None, None, :] + 0 * off[None, :, None])
+        vals.append(blk)
+    H = sp.coo_matrix(
+        (
+            np.concatenate([v.ravel() for v in vals]),
+            (np.concatenate([r.ravel() for r in rows]), np.concatenate([c.ravel() for c in cols])),
+        ),
+        shape=(n * k, n * k),
+    ).tocsc()
+    Wr = np.einsum("mab,mb->ma", weight, residual)
+    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
+    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
+    g = np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
+    return H, g
+
+
+def solve_fixed(
+    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int, solver: Solver, what: str
+) -> FloatArray:
+    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero."""
+    size = H.shape[0]
+    keep = np.ones(size, dtype=bool)
+    keep[k * fixed : k * fixed + k] = False
+    H_free = H[keep][:, keep]
+    x = np.zeros(size)
+    x[keep] = -factorize(H_free, solver, what).solve(g[keep])
+    return x
+
+
+def refine_positions_linear(
+    graph: PoseGraph,
+    theta: FloatArray,
+    anchor: int,
+    anchor_position: complex,
+    solver: Solver = "auto",
+) -> ComplexArray:
+    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
+    n = graph.n_poses
+    z = graph.measurement
+    info = graph.information
+    I_tt = info[:, :2, :2]
+    e_r = se2.wrap_angle(theta[graph.j] - theta[graph.i] - z[:, 2])
+    shift = np.linalg.solve(I_tt, info[:, :2, 2:3])[:, :, 0] * e_r[:, None]
+    Rz_T = np.swapaxes(rotation_matrices(z[:, 2]), 1, 2)
+    M = Rz_T @ np.swapaxes(rotation_matrices(theta[graph.i]), 1, 2)
+    # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
+    # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
+    c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
+    H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
+    step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
+    return anchor_position + step[0::2] + 1j * step[1::2]
+
+
+def right_jacobian(xi: FloatArray) -> FloatArray:
+    """Right Jacobian Jr of SE(2)'s Exp at xi = (vx, vy, omega): Exp(xi + d) ~ Exp(xi) Exp(Jr d)."""
+    v1, v2, w = xi[:, 0], xi[:, 1], xi[:, 2]
+    small = np.abs(w) < 1e-4
+    ws = np.where(small, 1.0, w)
+    w2 = w * w
+    a = np.where(small, 1.0 - w2 / 6.0, np.sin(ws) / ws)  # sin w / w
+    b = np.where(small, w / 2.0 - w * w2 / 24.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
+    c = np.where(small, w / 6.0 - w * w2 / 120.0, (ws - np.sin(ws)) / ws**2)  # (w - sin w)/w^2
+    d = np.where(small, 0.5 - w2 / 24.0, (1.0 - np.cos(ws)) / ws**2)  # (1 - cos w)/w^2
+    J = np.zeros((len(xi), 3, 3))
+    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = a, b, v1 * c - v2 * d
+    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -b, a, v1 * d + v2 * c
+    J[:, 2, 2] = 1.0
+    return J
+
+
+def gauss_newton_delta(
+    graph: PoseGraph, poses: FloatArray, anchor: int, solver: Solver = "auto"
+) -> FloatArray:
+    """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
+    e = edge_residuals(graph, poses)
+    T_ij = se2.between(poses[graph.i], poses[graph.j])
+    Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
+    Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
+    H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
+    return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
+
+
+def gauss_newton_step(
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int,
+    solver: Solver = "auto",
+    halvings: int = 10,
+) -> tuple[FloatArray, float, float, float]:
+    """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
+    objective decreases: (new poses, cost before, cost after, step length).
+
+    The step is kept only when it lowers the cost; after `halvings` failed halvings the
+    poses are returned unchanged with step length 0.
+    """
+    delta = gauss_newton_delta(graph, poses, anchor, solver)
+    before = graph_cost(graph, poses)
+    alpha = 1.0
+    for _ in range(halvings + 1):
+        new = se2.compose(poses, se2.exp(alpha * delta))
+        after = graph_cost(graph, new)
+        if after < before:
+            return new, before, after, alpha
+        alpha *= 0.5
+    return poses, before, before, 0.0

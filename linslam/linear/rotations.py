@@ -1,0 +1,100 @@
+"""Procedure 9: the rotation of each local frame by point-set registration.
+
+For node i, P_i holds global offsets from p_i and Q_i the same points in frame i: each
+neighbour j (through every edge at i, either direction) with P = p_j - p_i and Q = the
+measured position of j in frame i (t_ij, or -e^{-i theta} t_ji for an edge stored as j -> i),
+and the two virtual points with P = p_ix - p_i, p_iy - p_i and Q = L, iL (the paper: unit
+axes). The rotation R minimising sum ||R P_k - Q_k||^2 is Kabsch's: H = P Q^T = U S V^T,
+R = V diag(1, det(V U^T)) U^T (the diag fixes a reflection that degenerate, e.g. collinear,
+point sets give), and the frame's rotation in the global frame is R^-1 = R^T. All nodes are
+done at once with batched 2x2 SVDs. In complex form the same optimum is
+theta_i = arg sum_k P_k conj(Q_k) (`closed_form_angles`), used by the tests as a reference.
+
+"direct" reads the rotation off the virtual points instead: theta_i = arg(p_ix - p_i).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from linslam.graph import PoseGraph
+
+ComplexArray = NDArray[np.complex128]
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def correspondences(
+    graph: PoseGraph,
+    positions: ComplexArray,
+    virtual_x: ComplexArray,
+    virtual_y: ComplexArray,
+    axis_length: float,
+) -> tuple[IntArray, ComplexArray, ComplexArray]:
+    """(node, P, Q) of every registration pair: global offset P and local offset Q."""
+    n = graph.n_poses
+    i, j = graph.i, graph.j
+    t = graph.measurement[:, 0] + 1j * graph.measurement[:, 1]
+    r = np.exp(1j * graph.measurement[:, 2])
+    nodes = np.arange(n)
+    node = np.concatenate([i, j, nodes, nodes])
+    P = np.concatenate(
+        [
+            positions[j] - positions[i],
+            positions[i] - positions[j],
+            virtual_x - positions,
+            virtual_y - positions,
+        ]
+    )
+    Q = np.concatenate(
+        [t, -np.conj(r) * t, np.full(n, axis_length + 0j), np.full(n, 1j * axis_length)]
+    )
+    return node, P, Q
+
+
+def registration_matrices(node: IntArray, P: ComplexArray, Q: ComplexArray, n: int) -> FloatArray:
+    """H_i = sum over node i's pairs of P Q^T (as real 2-vectors), shape (n, 2, 2)."""
+    H = np.empty((n, 2, 2))
+    for a, pa in enumerate((P.real, P.imag)):
+        for b, qb in enumerate((Q.real, Q.imag)):
+            H[:, a, b] = np.bincount(node, weights=pa * qb, minlength=n)
+    return H
+
+
+def kabsch_rotations(H: FloatArray) -> FloatArray:
+    """R = V diag(1, det(V U^T)) U^T for H = U S V^T, batched; always det(R) = +1."""
+    U, _, Vt = np.linalg.svd(H)
+    V = np.swapaxes(Vt, -1, -2)
+    d = np.linalg.det(V) * np.linalg.det(U)  # det(V U^T), +-1
+    D = np.zeros_like(H)
+    D[:, 0, 0] = 1.0
+    D[:, 1, 1] = np.sign(d)
+    return V @ D @ np.swapaxes(U, -1, -2)
+
+
+def rotations_svd(
+    graph: PoseGraph,
+    positions: ComplexArray,
+    virtual_x: ComplexArray,
+    virtual_y: ComplexArray,
+    axis_length: float,
+) -> FloatArray:
+    """Procedure 9: the heading of every frame in the global frame, shape (n,)."""
+    node, P, Q = correspondences(graph, positions, virtual_x, virtual_y, axis_length)
+    R = kabsch_rotations(registration_matrices(node, P, Q, graph.n_poses))
+    # R maps global offsets to local ones; the frame's rotation is R^T = [[c, -s], [s, c]]
+    return np.arctan2(R[:, 0, 1], R[:, 0, 0])
+
+
+def closed_form_angles(node: IntArray, P: ComplexArray, Q: ComplexArray, n: int) -> FloatArray:
+    """The same optimum in complex form: theta_i = arg sum_k P_k conj(Q_k)."""
+    s = np.bincount(node, weights=(P * np.conj(Q)).real, minlength=n) + 1j * np.bincount(
+        node, weights=(P * np.conj(Q)).imag, minlength=n
+    )
+    return np.angle(s)
+
+
+def rotations_direct(positions: ComplexArray, virtual_x: ComplexArray) -> FloatArray:
+    """theta_i = arg(p_ix - p_i), shape (n,)."""
+    return np.angle(virtual_x - positions)

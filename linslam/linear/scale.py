@@ -1,0 +1,117 @@
+"""Procedure 7: the map scale rho from the quartic J(rho) = J1 + J2.
+
+After the anchored solve every virtual point is an affine function of rho, v(rho) = v0 + rho v1
+(v0 = 0 when all equations are homogeneous), and so is every node position,
+p(rho) = a + rho b with a = N v0, b = N v1. Then
+
+    J1 = sum_i (|p_i - p_ix|^2 - L^2)^2 + (|p_i - p_iy|^2 - L^2)^2   (axes of length L)
+    J2 = sum_ij (|p_i - p_j|^2 - |t_ij|^2)^2                        (edge lengths)
+
+(the paper has L = 1). Each |d(rho)|^2 = |alpha + rho beta|^2 is a quadratic in rho, so J is a
+quartic and dJ/drho = 0 a cubic. Its roots come from `np.roots`; complex roots are discarded,
+and of the real ones the minimum of J with J'' > 0 and rho > 0 is chosen (rho < 0 turns the
+anchor frame by pi; in the homogeneous case J is even and -rho is the same map). Because
+p_i is defined by p_iy - p_i = i (p_ix - p_i), both J1 terms of a node are equal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from linslam.graph import PoseGraph
+from linslam.linear.config import ScaleTerms
+from linslam.linear.equations import node_positions
+
+ComplexArray = NDArray[np.complex128]
+FloatArray = NDArray[np.float64]
+
+#: a root of dJ/drho counts as real when |Im| <= this times max(1, |root|)
+REAL_ROOT_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class ScaleChoice:
+    """The outcome of Procedure 7, with everything needed to check it."""
+
+    rho: float
+    """The chosen map scale."""
+    coefficients: FloatArray
+    """J(rho) = A rho^4 + B rho^3 + C rho^2 + D rho + E as [A, B, C, D, E]."""
+    roots: ComplexArray
+    """All roots of dJ/drho (up to three)."""
+    is_real: NDArray[np.bool_]
+    """Which roots count as real."""
+    J_at_roots: FloatArray
+    """J at the real part of each root (NaN for a discarded complex root)."""
+    second_derivative: FloatArray
+    """J'' at the real part of each root (NaN for a discarded complex root)."""
+    message: str
+    """How rho was chosen (and any fallback)."""
+
+
+def quartic_of_distances(alpha: ComplexArray, beta: ComplexArray, target: FloatArray) -> FloatArray:
+    """Coefficients [A..E] of sum_k (|alpha_k + rho beta_k|^2 - target_k)^2."""
+    c2 = np.abs(beta) ** 2
+    c1 = 2.0 * (np.conj(alpha) * beta).real
+    c0 = np.abs(alpha) ** 2 - target
+    return np.array(
+        [
+            np.sum(c2 * c2),
+            np.sum(2.0 * c1 * c2),
+            np.sum(c1 * c1 + 2.0 * c2 * c0),
+            np.sum(2.0 * c1 * c0),
+            np.sum(c0 * c0),
+        ]
+    )
+
+
+def scale_polynomial(
+    graph: PoseGraph,
+    virtual0: ComplexArray,
+    virtual1: ComplexArray,
+    axis_length: float,
+    terms: ScaleTerms = "J1+J2",
+) -> FloatArray:
+    """The quartic J(rho) for v(rho) = virtual0 + rho * virtual1, as [A, B, C, D, E]."""
+    coeffs = np.zeros(5)
+    a, b = node_positions(virtual0), node_positions(virtual1)
+    if terms in ("J1+J2", "J1"):
+        L2 = np.full(graph.n_poses, axis_length**2)
+        for axis in (0, 1):  # p_i - p_ix, p_i - p_iy
+            coeffs += quartic_of_distances(a - virtual0[axis::2], b - virtual1[axis::2], L2)
+    if terms in ("J1+J2", "J2"):
+        t2 = graph.measurement[:, 0] ** 2 + graph.measurement[:, 1] ** 2
+        i, j = graph.i, graph.j
+        coeffs += quartic_of_distances(a[i] - a[j], b[i] - b[j], t2)
+    if terms not in ("J1+J2", "J1", "J2"):
+        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1 or J2")
+    return coeffs
+
+
+def choose_scale(coefficients: FloatArray) -> ScaleChoice:
+    """Solve dJ/drho = 0 and pick the minimising real root (Procedure 7)."""
+    J = np.asarray(coefficients, dtype=np.float64)
+    dJ = np.polyder(J)
+    d2J = np.polyder(dJ)
+    nonzero = np.flatnonzero(dJ != 0)
+    roots = np.roots(dJ[nonzero[0] :]) if len(nonzero) else np.zeros(0)
+    roots = np.asarray(roots, dtype=np.complex128)
+    is_real = np.abs(roots.imag) <= REAL_ROOT_TOL * np.maximum(1.0, np.abs(roots))
+    x = roots.real
+    J_at = np.where(is_real, np.polyval(J, x), np.nan)
+    d2_at = np.where(is_real, np.polyval(d2J, x), np.nan)
+    minima = is_real & (d2_at > 0)
+    positive = minima & (x > 0)
+    if positive.any():
+        pick = np.flatnonzero(positive)[np.argmin(J_at[positive])]
+        rho, message = float(x[pick]), "minimum of J with rho > 0"
+    elif minima.any():
+        pick = np.flatnonzero(minima)[np.argmin(J_at[minima])]
+        rho = float(x[pick])
+        message = "no minimum of J at rho > 0; took the lowest minimum"
+    else:
+        rho, message = 1.0, "J(rho) has no minimum (degenerate polynomial); kept rho = 1"
+    return ScaleChoice(rho, J, roots, is_real, J_at, d2_at, message)

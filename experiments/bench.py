@@ -26,7 +26,7 @@ from linslam.linear.sparse_solve import cholmod_available
 from linslam.methods import get_method
 
 GRAPHS = ("intel.g2o", "manhattan.g2o", "city10000.g2o")
-CONTENDERS = (
+CONTENDERS: tuple[tuple[str, dict[str, str]], ...] = (
     ("linear-paper", {}), ("linear-best", {}),
     ("linear-paper", {"solver": "scipy"}), ("linear-best", {"solver": "scipy"}),
     ("gtsam-lm", {}), ("lago", {}), ("fastsync", {}), ("linear+lm", {}),
@@ -53,7 +53,7 @@ def run(data: Path, repeats: int) -> dict[str, float]:
     for file in GRAPHS:
         graph = read_graph(data / file)
         g = Path(file).stem
-        out[f"{g}.linear.build_s"] = median_time(lambda: build_edge_equations(graph), 20)
+        out[f"{g}.linear.build_s"] = median_time(lambda g=graph: build_edge_equations(g), 20)
         for name, overrides in CONTENDERS:
             method = get_method(name)
             config = method.config(overrides)

@@ -16,6 +16,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from linslam.cost import graph_cost
@@ -53,7 +54,7 @@ def run(data: Path, repeats: int) -> dict[str, float]:
     for file in GRAPHS:
         graph = read_graph(data / file)
         g = Path(file).stem
-        out[f"{g}.linear.build_s"] = median_time(lambda g=graph: build_edge_equations(g), 20)
+        out[f"{g}.linear.build_s"] = median_time(partial(build_edge_equations, graph), 20)
         for name, overrides in CONTENDERS:
             method = get_method(name)
             config = method.config(overrides)

@@ -61,4 +61,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{est.method}: {graph.n_poses} poses, {graph.n_edges} edges, status {est.status}, "
               f"cost {cost:.6g}, setup {est.setup_s:.3f} s, solve {est.solve_s:.3f} s, "
               f"iterations {est.iterations}")
+        if est.message:
+            print(f"  {est.message}")
     return 0

@@ -186,6 +186,10 @@ def finish_linear(
     diagnostics: dict = {}
     iterations = 0
     message = f"rho = {choice.rho:.6g} ({choice.message})"
+    gps_unused = stage.system.matrix.shape[0] == 2 * graph.n_edges
+    if graph.gps is not None and len(graph.gps) and gps_unused:
+        # GPS triangles (paper section 4.2) arrive with the GPS issue; say so, never silently
+        message += f"; {len(graph.gps)} GPS fixes not used (no GPS equations yet)"
     if config.position_refinement in ("linear", "gauss-newton"):
         positions = refine_positions_linear(graph, theta, anchor, positions[anchor], config.solver)
     poses = se2.from_complex(positions, np.exp(1j * theta))

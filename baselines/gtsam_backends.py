@@ -18,6 +18,8 @@ initial guess as poses or an `Estimate`; through the registry the guess comes fr
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from baselines.fastsync import FastSyncConfig, solve_fastsync
@@ -40,83 +42,55 @@ from linslam.graph import PoseGraph
 from linslam.methods import register
 
 
-def _lm(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lm(graph, config, method="gtsam-lm")
-
-
-def _lago_lm(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lm(graph, config, method="lago+lm")
-
-
-def _linear_lm(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lm(graph, config, method="linear+lm")
-
-
-def _gn(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_gn(graph, config)
-
-
-def _dogleg(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_dogleg(graph, config)
-
-
-def _gnc(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_gnc(graph, config)
-
-
-def _huber(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lm_huber(graph, config)
-
-
-def _cauchy(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lm_cauchy(graph, config)
-
-
-def _lago(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_lago(graph, config)
-
-
-def _fastsync(graph: PoseGraph, config: Any) -> Estimate:
-    return solve_fastsync(graph, config)
+def _named(solve: Callable[..., Estimate], name: str) -> Callable[[PoseGraph, Any], Estimate]:
+    """`solve` recording `name` as the method (one solver serves several registered names)."""
+    return partial(solve, method=name)
 
 
 register(
     "gtsam-lm",
-    _lm,
+    _named(solve_lm, "gtsam-lm"),
     LMConfig,
     "GTSAM Levenberg-Marquardt, full information, from the spanning-tree guess",
 )
-register("gtsam-gn", _gn, GaussNewtonConfig, "GTSAM Gauss-Newton, full information")
-register("gtsam-dogleg", _dogleg, DoglegConfig, "GTSAM Powell's Dogleg, full information")
+register("gtsam-gn", solve_gn, GaussNewtonConfig, "GTSAM Gauss-Newton, full information")
+register("gtsam-dogleg", solve_dogleg, DoglegConfig, "GTSAM Powell's Dogleg, full information")
 register(
     "gtsam-gnc",
-    _gnc,
+    solve_gnc,
     GncConfig,
     "GTSAM graduated non-convexity around LM (loss TLS or GM), outlier weights in diagnostics",
 )
-register("gtsam-lm-huber", _huber, HuberLMConfig, "GTSAM LM with a Huber kernel on every edge")
-register("gtsam-lm-cauchy", _cauchy, CauchyLMConfig, "GTSAM LM with a Cauchy kernel on every edge")
+register(
+    "gtsam-lm-huber", solve_lm_huber, HuberLMConfig, "GTSAM LM with a Huber kernel on every edge"
+)
+register(
+    "gtsam-lm-cauchy",
+    solve_lm_cauchy,
+    CauchyLMConfig,
+    "GTSAM LM with a Cauchy kernel on every edge",
+)
 register(
     "lago",
-    _lago,
+    solve_lago,
     LagoConfig,
     "GTSAM LAGO (linear orientations, then positions), covariances diagonalised",
 )
 register(
     "lago+lm",
-    _lago_lm,
+    _named(solve_lm, "lago+lm"),
     lambda: LMConfig(initial="lago"),
     "GTSAM LM from LAGO's estimate",
 )
 register(
     "fastsync",
-    _fastsync,
+    solve_fastsync,
     FastSyncConfig,
     "GTSAM FAST-Sync chordal relaxation, isotropic noise per edge",
 )
 register(
     "linear+lm",
-    _linear_lm,
+    _named(solve_lm, "linear+lm"),
     lambda: LMConfig(initial="linear"),
     "GTSAM LM from the linear back-end's estimate",
 )

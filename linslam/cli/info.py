@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from linslam.cli._common import load_graph, print_json
+from linslam.errors import InputError
 from linslam.graph import EdgeKind, PoseGraph
 
 
@@ -16,11 +17,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("graph", help="a .g2o or .graph file")
     p.add_argument("--axis-length", type=float, default=1.0,
                    help="axis length L for the coincident virtual point count (default 1)")
+    p.add_argument("--eps", type=float, default=1e-9,
+                   help="distance below which virtual points count as coincident (default 1e-9)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
-def graph_info(graph: PoseGraph, axis_length: float = 1.0) -> dict[str, Any]:
+def graph_info(graph: PoseGraph, axis_length: float = 1.0, eps: float = 1e-9) -> dict[str, Any]:
     """The facts `info` reports, as a dict."""
     from linslam.linear.equations import count_coincident
 
@@ -35,7 +38,7 @@ def graph_info(graph: PoseGraph, axis_length: float = 1.0) -> dict[str, Any]:
         "odometry_edges": int(np.sum(kinds == EdgeKind.ODOMETRY)),
         "loop_closures": int(np.sum(kinds != EdgeKind.ODOMETRY)),
         "duplicate_edges": int(len(graph.duplicate_edges())),
-        "coincident_virtual_points": int(count_coincident(graph, axis_length=axis_length)),
+        "coincident_virtual_points": int(count_coincident(graph, axis_length=axis_length, eps=eps)),
         "has_vertices": graph.initial is not None,
         "fixed": [int(x) for x in graph.ids[graph.fixed]] if graph.fixed is not None else [],
     }
@@ -43,7 +46,10 @@ def graph_info(graph: PoseGraph, axis_length: float = 1.0) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
-    facts = graph_info(graph, args.axis_length)
+    if not args.axis_length > 0 or not args.eps >= 0:
+        raise InputError(f"--axis-length must be > 0 and --eps >= 0, got {args.axis_length}, "
+                         f"{args.eps}")
+    facts = graph_info(graph, args.axis_length, args.eps)
     if args.json:
         print_json(facts)
         return 0
@@ -56,6 +62,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"loop closures: {facts['loop_closures']}")
     print(f"duplicate edges: {facts['duplicate_edges']}")
     print(f"edges with coincident virtual points (L={args.axis_length:g}): "
-          f"{facts['coincident_virtual_points']}")
+          f"{facts['coincident_virtual_points']} (eps {args.eps:g})")
     print(f"vertices in file: {'yes' if facts['has_vertices'] else 'no'}")
     return 0

@@ -128,3 +128,42 @@ def test_config_errors():
 def test_default_sizes():
     assert base_graph(GenerateConfig(kind="manhattan")).n_poses == 3500
     assert base_graph(GenerateConfig(kind="intel")).n_poses == 1728
+
+
+@pytest.mark.parametrize("kind", ["manhattan", "intel"])
+def test_noise_spread_one_is_the_default_model_bit_for_bit(kind):
+    a = generate(kind, n=500, seed=3)
+    b = generate(kind, n=500, seed=3, noise_spread=1.0)
+    for f in ("i", "j", "measurement", "information", "truth", "kind"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+
+
+@pytest.mark.parametrize("kind", ["manhattan", "intel"])
+def test_noise_spread_gives_per_edge_information_consistent_with_the_noise(kind):
+    base = generate(kind, n=1500, seed=4)
+    g = generate(kind, n=1500, seed=4, noise_spread=4.0)
+    assert g.components()[0] == 1
+    assert np.array_equal(g.truth, base.truth) and np.array_equal(g.i, base.i)
+    assert np.unique(g.information[:, 0, 0]).size == g.n_edges
+    assert np.abs(g.information[:, 0, 1]).min() > 0  # correlated x-y on every edge
+    assert np.array_equal(g.information, np.swapaxes(g.information, -1, -2))
+    assert np.all(np.linalg.eigvalsh(g.information)[:, 0] > 0)
+    assert 1e-3 < _chi2_p(g) < 1 - 1e-3
+
+
+def test_noise_t_y_sets_anisotropic_information():
+    g = generate("intel", n=300, seed=1, noise_t=0.15, noise_t_y=0.05, noise_r=0.01)
+    np.testing.assert_allclose(g.information, np.broadcast_to(
+        np.diag([1 / 0.15**2, 1 / 0.05**2, 1e4]), g.information.shape))
+
+
+def test_noise_spread_options_and_errors():
+    from datasets.generate import config_from_cli
+
+    assert config_from_cli("manhattan", noise_spread=2.5).noise_spread == 2.5
+    with pytest.raises(InputError):
+        GenerateConfig(noise_spread=0.5)
+    with pytest.raises(InputError):
+        GenerateConfig(noise_t_y=0.0)
+    with pytest.raises(InputError):
+        GenerateConfig(kind="resimulate:intel", noise_spread=2.0)

@@ -124,3 +124,66 @@ def test_whitened_is_deterministic_per_seed():
     a = whitened(np.random.default_rng(7), 10, 5.0)
     b = whitened(np.random.default_rng(7), 10, 5.0)
     np.testing.assert_array_equal(a, b)
+
+
+def test_spread_one_draws_exactly_the_shared_matrix_model():
+    T = np.random.default_rng(9).normal(size=(400, 3))
+    plain = NoiseModel(tuple(map(tuple, COV))).apply(np.random.default_rng(3), T)
+    one = NoiseModel(tuple(map(tuple, COV)), spread=1.0).apply(np.random.default_rng(3), T)
+    e = NoiseModel(tuple(map(tuple, COV))).draw(np.random.default_rng(3), 400)
+    for a, b in zip(plain, one, strict=True):
+        assert np.array_equal(a, b)
+    assert np.array_equal(plain[2], e)
+    info = NoiseModel(tuple(map(tuple, COV))).information()
+    assert np.array_equal(plain[1], np.broadcast_to(info, (400, 3, 3)))
+
+
+@pytest.mark.parametrize("dof", [None, 6.0])
+def test_spread_gives_each_edge_its_own_bounded_covariance(dof):
+    s = 4.0
+    model = NoiseModel.from_sigmas(0.1, 0.05, 0.01, dof=dof, spread=s)
+    m = 3000
+    _, info, _ = model.apply(np.random.default_rng(4), np.zeros((m, 3)))
+    assert np.array_equal(info, np.swapaxes(info, -1, -2))
+    cov = np.linalg.inv(info) / variance_factor(dof)
+    sigma = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
+    ratio = sigma / np.array([0.1, 0.05, 0.01])
+    assert ratio.min() >= 1 / s * (1 - 1e-9) and ratio.max() <= s * (1 + 1e-9)
+    assert ratio.min() < 1 / s * 1.05 and ratio.max() > s / 1.05  # the whole range is used
+    corr = cov[:, 0, 1] / (sigma[:, 0] * sigma[:, 1])
+    bound = 0.5 * (s - 1) / s
+    assert np.abs(corr).max() <= bound + 1e-9 and np.abs(corr).max() > 0.95 * bound
+    np.testing.assert_allclose(cov[:, 0, 2], 0.0, atol=1e-18)
+    assert np.unique(info[:, 0, 0]).size == m
+
+
+def test_spread_errors_whiten_to_identity_under_each_edges_information():
+    model = NoiseModel(tuple(map(tuple, COV)), spread=3.0)
+    m = 100_000
+    _, info, e = model.apply(np.random.default_rng(5), np.zeros((m, 3)))
+    # whiten with each edge's own information: I_e = U_e^T U_e, w = U_e e ~ N(0, I3)
+    U = np.swapaxes(np.linalg.cholesky(info), -1, -2)
+    w = np.einsum("mij,mj->mi", U, e)
+    _within_sampling_error(np.cov(w.T), np.eye(3), m)
+
+
+def test_chi_square_with_per_edge_information():
+    model = NoiseModel.from_sigmas(0.15, 0.05, 0.01, spread=4.0)
+    m = 5000
+    _, info, e = model.apply(np.random.default_rng(6), np.zeros((m, 3)))
+    chi2 = float(np.einsum("mi,mij,mj->", e, info, e))
+    p = stats.chi2.sf(chi2, 3 * m)
+    assert 1e-3 < p < 1 - 1e-3, (chi2, 3 * m)
+
+
+@pytest.mark.parametrize("spread", [0.5, 0.0, float("nan"), float("inf")])
+def test_rejects_bad_spread(spread):
+    with pytest.raises(InputError):
+        NoiseModel.from_sigmas(0.1, 0.1, 0.1, spread=spread)
+
+
+def test_rejects_spread_when_the_configured_correlation_leaves_no_room():
+    cov = ((1.0, 0.9, 0.0), (0.9, 1.0, 0.0), (0.0, 0.0, 1.0))
+    NoiseModel(cov)  # fine without spread
+    with pytest.raises(InputError):
+        NoiseModel(cov, spread=4.0)

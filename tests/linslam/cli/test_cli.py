@@ -150,3 +150,14 @@ def test_console_script_exit_codes(tmp_path):
     assert res.returncode == 2 and "bad.g2o:1" in res.stderr and "Traceback" not in res.stderr
     res = subprocess.run([str(exe), "solve"], capture_output=True, text=True)
     assert res.returncode == 2
+
+
+def test_info_counts_coincident_virtual_points(capsys, tmp_path):
+    p = tmp_path / "revisit.g2o"
+    # edge 1-2 is a zero-length edge (2_x on 1_x); edge 2-3 is a 3 cm step (3_x 3 cm from 2_x)
+    p.write_text("EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\nEDGE_SE2 1 2 0 0 0 1 0 0 1 0 1\n"
+                 "EDGE_SE2 0 2 0.98 0.02 0 1 0 0 1 0 1\nEDGE_SE2 2 3 0.03 0 0 1 0 0 1 0 1\n")
+    code, out, _ = run_cli(capsys, "info", str(p), "--json")
+    assert code == 0 and json.loads(out)["coincident_virtual_points"] == 1
+    code, out, _ = run_cli(capsys, "info", str(p), "--json", "--eps", "0.05")
+    assert json.loads(out)["coincident_virtual_points"] == 2

@@ -57,7 +57,8 @@ def _sinc_terms(theta: Array) -> tuple[Array, Array]:
     t = np.where(small, 1.0, theta)
     t2 = theta * theta
     a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
-    b = np.where(small, theta / 2.0 - theta * t2 / 24.0, (1.0 - np.cos(t)) / t)
+    # 2 sin^2(t/2) = 1 - cos(t) without the cancellation at small t
+    b = np.where(small, theta / 2.0 - theta * t2 / 24.0, 2.0 * np.sin(t / 2.0) ** 2 / t)
     return a, b
 
 

@@ -86,15 +86,15 @@ def test_against_gtsam(a, b):
     assert close(se2.compose(a, b)[0], np.array([c.x(), c.y(), c.theta()]))
     r = ga.between(gb)
     assert close(se2.between(a, b)[0], np.array([r.x(), r.y(), r.theta()]))
-    ours, theirs = se2.log(a)[0], gtsam.Pose2.Logmap(ga)
-    assert abs(se2.wrap_angle(ours[2] - theirs[2])) < 1e-9
-    if abs(theirs[2]) < np.pi - 1e-6:  # at theta = +-pi both signs are logarithms
-        # GTSAM evaluates (1 - cos w) / w without a series, losing ~eps / |w| relative
-        # accuracy at small angles; ours uses the series there, so allow GTSAM's error only
-        cancellation = 2.3e-16 / max(abs(theirs[2]), 1e-300) * np.abs(a[0, :2]).max()
-        assert np.allclose(ours[:2], theirs[:2], atol=1e-8 + 4 * cancellation)
-    e = gtsam.Pose2.Expmap(a[0])
-    assert close(se2.exp(a)[0], np.array([e.x(), e.y(), e.theta()]))
+    # GTSAM evaluates sin(w)/w and (1 - cos w)/w in closed form, which loses ~eps/|w| relative
+    # accuracy at small angles (our se2 uses series there, checked by the round-trip and
+    # near-zero tests); compare the exponential coordinates where GTSAM is accurate to 1e-12,
+    # and away from w = +-pi, where both signs of the angle give a logarithm.
+    w = a[0, 2]
+    if 1e-4 < abs(w) < np.pi - 1e-6:
+        assert np.allclose(se2.log(a)[0], gtsam.Pose2.Logmap(ga), atol=1e-8)
+        e = gtsam.Pose2.Expmap(a[0])
+        assert close(se2.exp(a)[0], np.array([e.x(), e.y(), e.theta()]))
     assert np.allclose(se2.adjoint(a)[0], ga.AdjointMap(), atol=1e-12)
 
 
@@ -108,3 +108,23 @@ def test_complex_round_trip():
     T = np.array([[1.0, -2.0, 0.5], [0.0, 3.0, -3.0]])
     back = se2.from_complex(se2.position_complex(T), se2.rotation_complex(T))
     assert close(back, T)
+
+
+def test_log_exp_match_gtsam_on_a_grid():
+    rng = np.random.default_rng(7)
+    w = np.linspace(-3.1, 3.1, 63)
+    T = np.column_stack([rng.normal(scale=5, size=(63, 2)), w])
+    for k in range(len(T)):
+        assert np.allclose(se2.log(T[k]), gtsam.Pose2.Logmap(gtsam.Pose2(*T[k])), atol=1e-9)
+        e = gtsam.Pose2.Expmap(T[k])
+        assert close(se2.exp(T[k]), np.array([e.x(), e.y(), e.theta()]))
+
+
+def test_small_angle_series_against_extended_precision():
+    for w in (0.3, 1e-3, 2e-5, 1e-5 / 3, 1e-7, 1e-9, 1e-12):
+        x, y = np.longdouble(16.25), np.longdouble(-3.5)
+        wl = np.longdouble(w)
+        a, b = np.sin(wl) / wl, 2 * np.sin(wl / 2) ** 2 / wl  # no cancellation in b
+        det = a * a + b * b
+        ref = np.array([(a * x + b * y) / det, (-b * x + a * y) / det], dtype=np.float64)
+        assert np.allclose(se2.log(np.array([16.25, -3.5, w]))[:2], ref, rtol=1e-12, atol=0)

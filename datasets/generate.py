@@ -54,6 +54,14 @@ class GenerateConfig:
     """Rotation noise sigma, radians (default 0.0224 manhattan, 0.005 intel)."""
     noise_dof: float | None = None
     """Student-t degrees of freedom for heavy-tailed noise; None: Gaussian."""
+    noise_spread: float = 1.0
+    """Per-edge spread s >= 1 of the noise: every edge gets its own covariance, the sigmas of
+    x, y, theta each scaled by a log-uniform factor in [1/s, s] plus a random x-y correlation
+    (at most 0.5 (s-1)/s), drawn from it and written as its information. 1: one shared
+    matrix (see `datasets.noise`)."""
+    noise_t_y: float | None = None
+    """Lateral (y) translation sigma, metres, for anisotropic noise (default: noise_t, or the
+    kind's default). M3500's written information claims 0.15 m x, 0.05 m y, 0.01 rad."""
     gps_every: int | None = None
     """A GPS fix at every k-th pose; None (and no gps_rate_hz): no GPS."""
     gps_rate_hz: float | None = None
@@ -99,7 +107,13 @@ class GenerateConfig:
                 f"{self.kind} draws noise from the real graph's own information; "
                 "--noise-t/--noise-r do not apply"
             )
-        for name in ("noise_t", "noise_r"):
+        if not (np.isfinite(self.noise_spread) and self.noise_spread >= 1):
+            raise InputError(f"--noise-spread must be >= 1, got {self.noise_spread!r}")
+        if self.kind.startswith("resimulate:") and (
+            self.noise_spread != 1 or self.noise_t_y is not None
+        ):
+            raise InputError(f"{self.kind}: --noise-spread/--noise-t-y do not apply")
+        for name in ("noise_t", "noise_r", "noise_t_y"):
             v = getattr(self, name)
             if v is not None and not v > 0:
                 raise InputError(f"--{name.replace('_', '-')} must be > 0, got {v!r}")
@@ -136,12 +150,13 @@ class GenerateConfig:
 
 def _noise(default: NoiseModel, config: GenerateConfig) -> NoiseModel:
     sx, sy, sr = np.sqrt(np.diag(default.scale))
-    t = config.noise_t
+    t, ty = config.noise_t, config.noise_t_y
     return NoiseModel.from_sigmas(
         sx if t is None else t,
-        sy if t is None else t,
+        ty if ty is not None else (sy if t is None else t),
         sr if config.noise_r is None else config.noise_r,
         config.noise_dof,
+        config.noise_spread,
     )
 
 

@@ -16,6 +16,14 @@ and `L L^T = S` the configured scale matrix. Its covariance is `S dof / (dof - 2
 and `information()` returns the inverse of that, so the written information matches the noise
 actually drawn. For dof <= 2 the covariance is infinite; `information()` then returns `S^-1`,
 the information of the scale (the best a front-end could claim).
+
+Per-edge spread (`NoiseModel.spread` = s > 1): real front-ends write a different, anisotropic
+information matrix on every edge. Each edge then gets its own scale matrix: the configured
+sigmas of x, y and theta each multiplied by an independent log-uniform factor in [1/s, s], and
+an x-y correlation uniform in [-0.5, 0.5] * (s - 1)/s added to the configured one. The error of
+each edge is drawn from its own matrix and the information written is its inverse (symmetrised),
+so the chi2(3m) statement above still holds. s = 1 is exactly the shared-matrix model, and draws
+nothing extra from the random stream.
 """
 
 from __future__ import annotations
@@ -92,6 +100,10 @@ class NoiseModel:
     """The 3x3 covariance of a Gaussian error; for Student-t, its scale matrix S."""
     dof: float | None = None
     """Degrees of freedom of a heavy-tailed Student-t error; None means Gaussian."""
+    spread: float = 1.0
+    """Per-edge spread s >= 1 of the noise (module doc): each edge's sigmas are scaled by
+    log-uniform factors in [1/s, s] and get a random x-y correlation of at most
+    0.5 (s - 1)/s. 1: every edge has the configured matrix."""
 
     def __post_init__(self) -> None:
         S = np.asarray(self.covariance, dtype=np.float64)
@@ -100,11 +112,21 @@ class NoiseModel:
         _check_spd(S, "noise covariance")
         if self.dof is not None and not (np.isfinite(self.dof) and self.dof > 0):
             raise InputError(f"Student-t dof must be > 0, got {self.dof!r}")
+        if not (np.isfinite(self.spread) and self.spread >= 1):
+            raise InputError(f"noise spread must be >= 1, got {self.spread!r}")
+        R = S / np.sqrt(np.outer(np.diag(S), np.diag(S)))
+        if self.spread > 1 and abs(R[0, 1]) + 0.5 * (self.spread - 1) / self.spread >= 1:
+            raise InputError("noise spread: the configured x-y correlation leaves no room")
         object.__setattr__(self, "covariance", tuple(tuple(float(v) for v in r) for r in S))
 
     @classmethod
     def from_sigmas(
-        cls, sigma_x: float, sigma_y: float, sigma_theta: float, dof: float | None = None
+        cls,
+        sigma_x: float,
+        sigma_y: float,
+        sigma_theta: float,
+        dof: float | None = None,
+        spread: float = 1.0,
     ) -> NoiseModel:
         """Independent errors with standard deviations (for Student-t: scales) per component."""
         for name, s in (("sigma_x", sigma_x), ("sigma_y", sigma_y), ("sigma_theta", sigma_theta)):
@@ -112,7 +134,7 @@ class NoiseModel:
                 raise InputError(f"noise {name} must be > 0, got {s!r}")
         d = (float(sigma_x) ** 2, float(sigma_y) ** 2, float(sigma_theta) ** 2)
         cov = ((d[0], 0.0, 0.0), (0.0, d[1], 0.0), (0.0, 0.0, d[2]))
-        return cls(cov, dof)
+        return cls(cov, dof, spread)
 
     @property
     def scale(self) -> FloatArray:
@@ -127,6 +149,20 @@ class NoiseModel:
         """3x3 information written on the edges: the inverse of `covariance_matrix()`."""
         return information_for(self.scale[None], self.dof)[0]
 
+    def edge_scales(self, rng: np.random.Generator, m: int) -> FloatArray:
+        """(m, 3, 3) per-edge scale matrices for spread > 1 (module doc); draws 4 m numbers."""
+        s = self.spread
+        S = self.scale
+        factor = np.exp(rng.uniform(-np.log(s), np.log(s), size=(m, 3)))
+        rho = rng.uniform(-0.5, 0.5, size=m) * ((s - 1.0) / s)
+        sigma = np.sqrt(np.diag(S))
+        R = np.broadcast_to(S / np.outer(sigma, sigma), (m, 3, 3)).copy()
+        R[:, 0, 1] += rho
+        R[:, 1, 0] += rho
+        sig = sigma * factor
+        scales = R * sig[:, :, None] * sig[:, None, :]
+        return np.asarray(0.5 * (scales + np.swapaxes(scales, -1, -2)), dtype=np.float64)
+
     def draw(self, rng: np.random.Generator, m: int) -> FloatArray:
         """(m, 3) errors."""
         L = np.linalg.cholesky(self.scale)
@@ -137,6 +173,10 @@ class NoiseModel:
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(measurements, information (m,3,3), errors) for true relative poses T_i_j (m, 3)."""
         T = np.asarray(T_i_j, dtype=np.float64)
+        if self.spread > 1:
+            scales = self.edge_scales(rng, T.shape[0])
+            e = draw_with_scale(rng, scales, self.dof)
+            return perturb(T, e), information_for(scales, self.dof), e
         e = self.draw(rng, T.shape[0])
         info = np.broadcast_to(self.information(), (T.shape[0], 3, 3)).copy()
         return perturb(T, e), info, e

@@ -12,6 +12,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--noise-t", type=float, help="translation noise sigma, metres")
     p.add_argument("--noise-r", type=float, help="rotation noise sigma, radians")
+    p.add_argument("--noise-t-y", type=float, help="lateral translation sigma (default: --noise-t)")
+    p.add_argument("--noise-dof", type=float, help="Student-t degrees of freedom (heavy tails)")
+    p.add_argument("--noise-spread", type=float,
+                   help="per-edge sigma spread s >= 1: each edge's own covariance (default 1)")
     p.add_argument("--gps-every", type=int, help="a GPS fix every K poses")
     p.add_argument("--gps-sigma", type=float, help="GPS error sigma, metres")
     p.add_argument("--outliers", type=float, help="ratio of false loop closures")
@@ -26,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_cli(
         kind=args.kind, n=args.n, seed=args.seed, noise_t=args.noise_t, noise_r=args.noise_r,
+        noise_t_y=args.noise_t_y, noise_dof=args.noise_dof, noise_spread=args.noise_spread,
         gps_every=args.gps_every, gps_sigma=args.gps_sigma, outliers=args.outliers,
         outlier_policy=args.outlier_policy,
     )

@@ -94,31 +94,40 @@ def paper_preset() -> LinearConfig:
 def best_preset() -> LinearConfig:
     """The most accurate combination of knobs on generated graphs (beyond the paper).
 
-    Chosen by `python -m experiments.sweep_linear sweep --seeds 0 1 2 --noise 1 2 4`: all
-    1152 combinations of axis_length (0.3, 1, 3, 10, 30, 100, 300, 1000) x equation_form x
-    edge_variance x scale_terms x rotation x position_refinement on 18 generated graphs
-    (`datasets.generate`: manhattan, 3500 poses, and intel, 1728 poses; seeds 0-2; noise 1x,
-    2x, 4x each generator's default sigmas), ranked by the geometric mean of
-    ATE / ATE(GTSAM LM optimum), both against the truth after SE(2) alignment. Rule: among the
-    combinations within 1 % of the best geometric mean, the smallest worst case.
+    Chosen by three runs of `python -m experiments.sweep_linear sweep` (record:
+    experiments/results/sweep_linear.csv.gz and its README), 36 generated graphs in all:
+    manhattan (3500 poses) and intel (1728 poses) from `datasets.generate`, seeds 0-2, noise
+    1x and 4x each generator's default sigmas, and per-edge noise spread 1 and 4
+    (`noise_spread`: every edge its own covariance, sigmas scaled by log-uniform factors in
+    [1/4, 4] plus a random x-y correlation, information written to match); plus manhattan with
+    M3500's written sigmas (0.15 m x, 0.05 m y, 0.01 rad; spread 1 and 4, noise 1x) and
+    manhattan whose written information misstates its noise as M3500's does (noise 0.0224,
+    information claiming 0.15 / 0.05 / 0.01; noise 1x and 2x). Grid: axis_length (1, 3, 10,
+    30, 100, 300, 1000) x equation_form x edge_variance x position_refinement ("linear",
+    "gauss-newton"), scale_terms J1 + J2 and rotation "svd" (tied in the earlier full sweep),
+    plus the paper preset. Ranked by the geometric mean of ATE / ATE(GTSAM LM optimum), both
+    against the truth after SE(2) alignment. Rule: among the combinations within 1 % of the
+    best geometric mean, the smallest worst case.
 
-    Figures (geometric means over the 18 graphs; manhattan / intel in brackets):
-    this preset 1.062 (1.121 / 1.006), worst graph 1.58, f/f* 1.148; the paper preset 27.07
-    (16.05 / 45.63), worst 77.6, f/f* 156; the best without the Gauss-Newton step
-    (L = 1000, position_refinement="linear") 1.234 (1.398 / 1.089). Accuracy grows with L up
-    to about 30 with either refinement (the virtual points then carry mostly rotation
-    information, and the positions come from the second solve); L = 100-1000 is within 0.4 %.
+    Figures (geometric means over the 36 graphs; manhattan / intel in brackets): this preset
+    1.066 (1.103 / 0.997), worst graph 2.48, f/f* 1.25; the best geometric mean, L = 100 with
+    the same other knobs, 1.062 (worst 2.55, f/f* 1.21); L = 30 with "propagated" variances
+    1.064 (worst 2.54, f/f* 1.12); the paper preset 21.5 (14.5 / 46.9), worst 113, f/f* 216;
+    the best without the Gauss-Newton step (L = 1000, paper form, propagated, "linear") 1.183.
+    L = 30-1000 are within 1.1 % of each other and L <= 10 is clearly worse (L = 10: 1.148,
+    L = 1: 3.18). With per-edge information the weightings now differ, but by little: the best
+    of each edge_variance is within 1.2 % of the best. The worst case is manhattan at noise 4x
+    and spread 4 (seed 2) for all of these.
 
-    On these graphs every edge of a graph has the same information matrix, so the weighting
-    modes give identical estimates (except the paper form with scalar variances), and rho
-    cancels out of both refinements: equation_form, edge_variance and scale_terms were tied
-    and are set on principle, division_free (no degenerate case), propagated (the only mode
-    that accounts for per-edge information and for L) and the paper's J1 + J2.
+    On the real files (not used for the choice; `python -m experiments.sweep_linear real`),
+    ATE against the LM optimum: intel 0.00073 m (paper preset 10.1 m), manhattan 1.14 m
+    (paper 23.3 m, f/f* 1.80), city10000 0.0042 m (paper 4.9 m). None of the generated
+    families reproduces how much worse L = 30 does on manhattan.g2o than L >= 100.
     """
     return LinearConfig(
         axis_length=30.0,
         equation_form="division_free",
-        edge_variance="propagated",
+        edge_variance="paper",
         position_refinement="gauss-newton",
     )
 

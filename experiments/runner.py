@@ -1,6 +1,7 @@
 """The experiment runner: trials -> one JSON file each -> a tidy `results.csv`.
 
-Every trial is written atomically to `RESULTS_DIR/trials/<trial_id>.json` as soon as it ends;
+Every trial is written atomically, with its resolved back-end config, to
+`RESULTS_DIR/trials/<trial_id>.json` as soon as it ends;
 a failed trial is a row with its error, not a crash. Running the same spec into the same folder
 again skips the trials already there, so a stopped sweep resumes where it was. `results.csv`
 (one row per trial) and `spec.json` (the resolved experiment) are rewritten atomically at the end.
@@ -106,6 +107,7 @@ def run_trial(trial: Trial, experiment: str, out_dir: str) -> dict[str, Any]:
             setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,
             iterations=est.iterations, status=est.status,
         )
+        row["config"] = est.config  # the resolved config, kept in the trial's JSON file
     except Exception as err:  # a failed trial is a row with its error
         row.update(status="failed", error=f"{type(err).__name__}: {' '.join(str(err).split())}")
     return row

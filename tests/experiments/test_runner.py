@@ -54,6 +54,10 @@ def test_run_resume_failed_rows_and_report(tmp_path):
     assert len(list((out / "trials").glob("*.json"))) == 4
     assert trials[1].stat().st_mtime_ns == keep_mtime
     assert json.loads((out / "spec.json").read_text())["name"] == "t"
+    rows = [json.loads(p.read_text()) for p in (out / "trials").glob("*.json")]
+    lm_rows = [r for r in rows if r["method"] == "gtsam-lm"]
+    assert len(lm_rows) == 2  # the resolved config travels with each row
+    assert all(r["config"]["max_iterations"] == 100 for r in lm_rows)
     paths = build_report(out, tmp_path / "report")
     names = {p.name for p in paths}
     assert {"summary.md", "summary.csv", "summary.tex", "ate_rmse.png", "solve_s.pdf"} <= names

@@ -7,7 +7,10 @@ again skips the trials already there, so a stopped sweep resumes where it was. `
 (one row per trial) and `spec.json` (the resolved experiment) are rewritten atomically at the end.
 
 Accuracy: against ground truth for generated graphs; for real files against the GTSAM LM
-optimum, computed once per file and cached in `RESULTS_DIR/references/`.
+optimum, computed once per file and cached in `RESULTS_DIR/references/`. `cost_ratio` is the
+cost under the graph's information divided by `cost_ref`: the LM optimum's cost for real files,
+the cost of the ground truth for generated graphs (below 1 is normal there: the optimum fits
+the noise).
 """
 
 from __future__ import annotations
@@ -178,5 +181,6 @@ def run_experiment(
                 print(f"[{k + 1}/{len(todo)}] {trial.graph.label} seed {trial.seed} "
                       f"{trial.method.label}: {row['status']} ate={row['ate_rmse']} "
                       f"({time.perf_counter() - start:.1f} s)", flush=True)
-    wanted = {t.trial_id for t in spec.trials()}
-    return write_results_csv(out, [r for r in collect(out) if r["trial_id"] in wanted])
+    by_id = {r["trial_id"]: r for r in collect(out)}
+    ordered = [by_id[t.trial_id] for t in spec.trials() if t.trial_id in by_id]  # spec order
+    return write_results_csv(out, ordered)

@@ -43,12 +43,11 @@ from numpy.typing import NDArray
 from baselines.gtsam_graph import (
     AnchorPrior,
     build_factor_graph,
+    direct_estimate,
     isotropic_models,
     poses_from_values,
 )
 from baselines.lago import anchor_pose
-from linslam.config import to_dict
-from linslam.cost import graph_cost
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
@@ -141,22 +140,7 @@ def solve_fastsync(
     """FAST-Sync as a back-end: a direct method; cost is the Gaussian edge cost."""
     config = config or FastSyncConfig()
     poses, diag = fastsync_poses(graph, config)
-    cost = graph_cost(graph, poses)
-    diag["edge_cost"] = cost
-    return Estimate(
-        poses=poses,
-        method=method,
-        config=to_dict(config),
-        setup_s=diag["build_s"],
-        solve_s=diag["fastsync_s"],
-        phases={"build": diag["build_s"], "fastsync": diag["fastsync_s"]},
-        iterations=0,
-        cost=cost,
-        cost_history=(),
-        status="ok",
-        message=(
-            f"FAST-Sync ({config.sigma_rule} sigma, "
-            f"translation scale {diag['translation_scale']:.4g})"
-        ),
-        diagnostics=diag,
+    message = (
+        f"FAST-Sync ({config.sigma_rule} sigma, translation scale {diag['translation_scale']:.4g})"
     )
+    return direct_estimate(graph, poses, diag, method, config, "fastsync", message)

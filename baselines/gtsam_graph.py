@@ -19,8 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from linslam import se2
-from linslam.cost import edge_costs
+from linslam.config import to_dict
+from linslam.cost import edge_costs, graph_cost
 from linslam.errors import SolverError
+from linslam.estimate import Estimate
 from linslam.graph import PoseGraph
 
 FloatArray = NDArray[np.float64]
@@ -236,3 +238,34 @@ def factor_costs(
         d = poses[gps.node, :2] - gps.xy
         parts.append(0.5 * (d * d).sum(1) / gps.sigma_m**2)
     return np.concatenate(parts)
+
+
+def direct_estimate(
+    graph: PoseGraph,
+    poses: NDArray[np.float64],
+    diag: dict[str, Any],
+    method: str,
+    config: Any,
+    phase: str,
+    message: str,
+) -> Estimate:
+    """The `Estimate` of a direct (non-iterative) GTSAM method such as LAGO or FAST-Sync.
+
+    `diag` must hold `build_s` and `<phase>_s`; its cost is the Gaussian edge cost.
+    """
+    cost = graph_cost(graph, poses)
+    diag["edge_cost"] = cost
+    return Estimate(
+        poses=poses,
+        method=method,
+        config=to_dict(config),
+        setup_s=diag["build_s"],
+        solve_s=diag[f"{phase}_s"],
+        phases={"build": diag["build_s"], phase: diag[f"{phase}_s"]},
+        iterations=0,
+        cost=cost,
+        cost_history=(),
+        status="ok",
+        message=message,
+        diagnostics=diag,
+    )

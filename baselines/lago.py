@@ -35,10 +35,9 @@ from baselines.gtsam_graph import (
     build_factor_graph,
     diagonal_models,
     diagonal_sigmas,
+    direct_estimate,
     poses_from_values,
 )
-from linslam.config import to_dict
-from linslam.cost import graph_cost
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
@@ -147,22 +146,7 @@ def solve_lago(
     """LAGO as a back-end: a direct method (no iterations); cost is the Gaussian edge cost."""
     config = config or LagoConfig()
     poses, diag = lago_poses(graph, config)
-    cost = graph_cost(graph, poses)
-    diag["edge_cost"] = cost
     message = f"LAGO ({diag['lago_tree']} tree)"
     if "lago_fallback" in diag:
         message += f"; {diag['lago_fallback']}"
-    return Estimate(
-        poses=poses,
-        method=method,
-        config=to_dict(config),
-        setup_s=diag["build_s"],
-        solve_s=diag["lago_s"],
-        phases={"build": diag["build_s"], "lago": diag["lago_s"]},
-        iterations=0,
-        cost=cost,
-        cost_history=(),
-        status="ok",
-        message=message,
-        diagnostics=diag,
-    )
+    return direct_estimate(graph, poses, diag, method, config, "lago", message)

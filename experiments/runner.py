@@ -66,17 +66,16 @@ def build_graph(spec: GraphSpec, seed: int) -> PoseGraph:
 
 def reference_poses(graph: PoseGraph, cache: Path) -> np.ndarray:
     """The GTSAM LM optimum of a real graph (cached as a trajectory CSV)."""
+    from datasets.resimulate import reference_optimum
     from linslam.io import read_trajectory_csv, write_trajectory_csv
-    from linslam.methods import get_method
 
     if cache.exists():
         _, poses = read_trajectory_csv(cache)
         if len(poses) == graph.n_poses:
             return poses
-    method = get_method("gtsam-lm")
-    est = method.solve(graph, method.config())
-    write_trajectory_csv(cache, graph.ids, est.poses)
-    return est.poses
+    poses = reference_optimum(graph)
+    write_trajectory_csv(cache, graph.ids, poses)
+    return poses
 
 
 def run_trial(trial: Trial, experiment: str, out_dir: str) -> dict[str, Any]:

@@ -39,21 +39,20 @@ def spanning_tree_edges(graph: PoseGraph, root: int | None = None) -> tuple[NDAr
     first[1:] = key[order][1:] != key[order][:-1]
     best = order[first]  # the cheapest edge of each pose pair
     W = coo_matrix((weight[best], (lo[best], hi[best])), shape=(n, n)).tocsr()
-    tree = minimum_spanning_tree(W)
-    tree = tree + tree.T
+    tree = minimum_spanning_tree(W).tocoo()
     best_key = key[best]
     key_sort = np.argsort(best_key)
-    roots = [graph.anchor] if root is None else [root]
+    # a virtual pose n joined to the root of every component: one BFS roots the whole forest
+    first_root = graph.anchor if root is None else root
     _, labels = graph.components()
-    seen = np.zeros(n, dtype=bool)
-    # one BFS per component (a handful at most for the graphs we solve)
-    for comp_root in np.concatenate([roots, np.unique(labels, return_index=True)[1]]):
-        if seen[comp_root]:
-            continue
-        nodes, pred = breadth_first_order(tree, int(comp_root), directed=False)
-        seen[nodes] = True
-        child = nodes[1:]
-        parent[child] = pred[child]
+    comp_roots = np.unique(labels, return_index=True)[1]
+    comp_roots[labels[first_root]] = first_root
+    rows = np.concatenate([tree.row, np.full(len(comp_roots), n)])
+    cols = np.concatenate([tree.col, comp_roots])
+    forest = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, pred = breadth_first_order(forest, n, directed=False)
+    pred = pred[:n]
+    parent[:] = np.where((pred >= 0) & (pred < n), pred, -1)
     child = np.flatnonzero(parent >= 0)
     ck = np.minimum(child, parent[child]) * n + np.maximum(child, parent[child])
     pos = np.searchsorted(best_key[key_sort], ck)

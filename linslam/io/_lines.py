@@ -201,3 +201,26 @@ def csv_rows(path: PathLike, header: Sequence[str]) -> Iterator[tuple[int, list[
         yield number, fields
     if not seen_header:
         raise InputError(f"no header line {expected!r}", source, 1)
+
+
+def id_value_rows(
+    path: PathLike, header: Sequence[str], row_what: str
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """(ids, finite values (k, len(header) - 1), line numbers) of a CSV `id,v1,v2,...`.
+
+    The first column is an integer id, the rest are numbers; `row_what` names a row in the
+    message for a non-finite value.
+    """
+    source = source_name(path)
+    what = ",".join(header)
+    ids: list[int] = []
+    values: list[float] = []
+    lines: list[int] = []
+    for line, fields in csv_rows(path, header):
+        ids.append(parse_int(fields[0], header[0], source, line))
+        values.extend(parse_floats(fields[1:], what, source, line, first=2))
+        lines.append(line)
+    lines_arr = np.array(lines, dtype=np.int64)
+    rows = np.array(values, dtype=np.float64).reshape(-1, len(header) - 1)
+    require_finite(rows, lines_arr, row_what, source)
+    return np.array(ids, dtype=np.int64), rows, lines_arr

@@ -14,11 +14,8 @@ from numpy.typing import NDArray
 from linslam.errors import InputError
 from linslam.io._lines import (
     PathLike,
-    csv_rows,
     format_rows,
-    parse_floats,
-    parse_int,
-    require_finite,
+    id_value_rows,
     source_name,
     write_lines,
 )
@@ -32,16 +29,7 @@ def read_gps_csv(
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Read (node ids, lat, lon, sigma_m); latitudes within +-90, longitudes within +-180."""
     source = source_name(path)
-    nodes: list[int] = []
-    values: list[float] = []
-    lines: list[int] = []
-    for line, fields in csv_rows(path, GPS_HEADER):
-        nodes.append(parse_int(fields[0], "node", source, line))
-        values.extend(parse_floats(fields[1:], "node,lat,lon,sigma_m", source, line, first=2))
-        lines.append(line)
-    lines_arr = np.array(lines, dtype=np.int64)
-    rows = np.array(values, dtype=np.float64).reshape(-1, 3)
-    require_finite(rows, lines_arr, "the GPS fix", source)
+    nodes, rows, lines_arr = id_value_rows(path, GPS_HEADER, "the GPS fix")
     lat, lon, sigma = rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
     for bad, what in (
         (np.abs(lat) > 90, "latitude outside [-90, 90]"),
@@ -50,7 +38,7 @@ def read_gps_csv(
     ):
         if bad.any():
             raise InputError(what, source, int(lines_arr[np.flatnonzero(bad)[0]]))
-    return np.array(nodes, dtype=np.int64), lat, lon, sigma
+    return nodes, lat, lon, sigma
 
 
 def write_gps_csv(path: PathLike, ids: object, lat: object, lon: object, sigma_m: object) -> None:

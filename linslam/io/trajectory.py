@@ -17,11 +17,10 @@ from numpy.typing import NDArray
 from linslam.errors import InputError
 from linslam.io._lines import (
     PathLike,
-    csv_rows,
     first_repeat,
     format_rows,
+    id_value_rows,
     parse_floats,
-    parse_int,
     records,
     require_finite,
     source_name,
@@ -66,17 +65,7 @@ def write_trajectory_csv(path: PathLike, ids: object, poses: object) -> None:
 def read_trajectory_csv(path: PathLike) -> tuple[IntArray, FloatArray]:
     """Read an `id,x,y,theta` CSV into (ids, poses); ids must be distinct."""
     source = source_name(path)
-    ids: list[int] = []
-    values: list[float] = []
-    lines: list[int] = []
-    for line, fields in csv_rows(path, TRAJECTORY_HEADER):
-        ids.append(parse_int(fields[0], "id", source, line))
-        values.extend(parse_floats(fields[1:], "id,x,y,theta", source, line, first=2))
-        lines.append(line)
-    lines_arr = np.array(lines, dtype=np.int64)
-    ids_arr = np.array(ids, dtype=np.int64)
-    poses = np.array(values, dtype=np.float64).reshape(-1, 3)
-    require_finite(poses, lines_arr, "pose", source)
+    ids_arr, poses, lines_arr = id_value_rows(path, TRAJECTORY_HEADER, "pose")
     _check_unique_ids(source, ids_arr, lines_arr)
     return ids_arr, poses
 

@@ -53,8 +53,7 @@ from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph, require_connected
 from linslam.methods import register
-
-Array = NDArray[np.float64]
+from linslam.types import FloatArray, IntArray
 
 STEP_AUGMENT, STEP_UPDATE, STEP_GPS = 0, 1, 2
 """Codes of `EkfRun.step_kinds`."""
@@ -95,21 +94,21 @@ class EkfConfig:
 class EkfRun:
     """What a filter run leaves: the estimate, the covariance and the cost of each step."""
 
-    poses: Array
+    poses: FloatArray
     """Posterior mean of every pose, shape (n, 3), in the graph's pose order."""
-    pose_covariances: Array
+    pose_covariances: FloatArray
     """Posterior covariance of each pose in (x, y, theta) coordinates, shape (n, 3, 3)."""
-    P: Array
+    P: FloatArray
     """The full posterior covariance in state order (see `slot`), shape (3n, 3n)."""
-    slot: NDArray[np.int64]
+    slot: IntArray
     """Position of each pose in the state: pose p is entries 3 slot[p] .. 3 slot[p] + 2."""
     step_kinds: NDArray[np.int8]
     """STEP_AUGMENT, STEP_UPDATE or STEP_GPS for each step."""
-    step_refs: NDArray[np.int64]
+    step_refs: IntArray
     """Edge index (augment, update) or GPS fix index of each step."""
-    step_times: Array
+    step_times: FloatArray
     """Seconds spent in each step."""
-    step_sizes: NDArray[np.int64]
+    step_sizes: IntArray
     """State dimension after each step."""
     schedule_s: float
     """Seconds spent ordering the steps."""
@@ -122,7 +121,7 @@ class EkfRun:
 # ----- geometry: Jacobians of the models in (x, y, theta) coordinates ------------------------
 
 
-def tangent_frame(T: ArrayLike) -> Array:
+def tangent_frame(T: ArrayLike) -> FloatArray:
     """G(T) = diag(R(theta), 1), shape (..., 3, 3): T (+) Exp(d) = T + G(T) d to first order."""
     p = np.asarray(T, dtype=np.float64)
     c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
@@ -133,7 +132,7 @@ def tangent_frame(T: ArrayLike) -> Array:
     return G
 
 
-def compose_jacobians(T_a: ArrayLike, T_b: ArrayLike) -> tuple[Array, Array]:
+def compose_jacobians(T_a: ArrayLike, T_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """(d compose/d T_a, d compose/d T_b) of compose(T_a, T_b), each (..., 3, 3)."""
     a, b = np.broadcast_arrays(np.asarray(T_a, dtype=np.float64), np.asarray(T_b, np.float64))
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
@@ -145,7 +144,7 @@ def compose_jacobians(T_a: ArrayLike, T_b: ArrayLike) -> tuple[Array, Array]:
     return J_a, J_b
 
 
-def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[Array, Array]:
+def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """(d between/d T_w_i, d between/d T_w_j) of between(T_w_i, T_w_j), each (..., 3, 3).
 
     With t = R_i^T (p_j - p_i) = (t_x, t_y): d t/d p_i = -R_i^T, d t/d theta_i = (t_y, -t_x),
@@ -166,7 +165,7 @@ def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[Array, Array]
     return H_i, H_j
 
 
-def _wrap_residual(z: Array, hx: Array) -> Array:
+def _wrap_residual(z: FloatArray, hx: FloatArray) -> FloatArray:
     y = z - hx
     y[2] = se2.wrap_angle(y[2])
     return y
@@ -196,8 +195,8 @@ def check_memory(n_poses: int, limit_gb: float, pending_rank: int = 192) -> floa
 
 
 def schedule(
-    graph: PoseGraph, gps_nodes: NDArray[np.int64] | None = None
-) -> tuple[NDArray[np.int8], NDArray[np.int64], NDArray[np.int64]]:
+    graph: PoseGraph, gps_nodes: IntArray | None = None
+) -> tuple[NDArray[np.int8], IntArray, IntArray]:
     """(kind, reference, source pose) of each filter step, in time order.
 
     kind is STEP_AUGMENT (the edge brings in the endpoint that is not `source`), STEP_UPDATE
@@ -273,7 +272,7 @@ def schedule(
 # ----- the filter run -----------------------------------------------------------------------
 
 
-def _gps_inputs(graph: PoseGraph, config: EkfConfig) -> tuple[NDArray[np.int64] | None, Array]:
+def _gps_inputs(graph: PoseGraph, config: EkfConfig) -> tuple[IntArray | None, FloatArray]:
     gps = graph.gps
     if not config.gps or gps is None or len(gps) == 0:
         return None, np.zeros((0, 2))

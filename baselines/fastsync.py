@@ -38,7 +38,6 @@ from typing import Any, Literal
 
 import gtsam
 import numpy as np
-from numpy.typing import NDArray
 
 from baselines.gtsam_graph import (
     AnchorPrior,
@@ -51,8 +50,7 @@ from baselines.lago import anchor_pose
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
-
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,6 @@ from typing import Any
 
 import gtsam
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.config import to_dict
@@ -24,9 +23,7 @@ from linslam.cost import edge_costs, graph_cost
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from linslam.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -242,7 +239,7 @@ def factor_costs(
 
 def direct_estimate(
     graph: PoseGraph,
-    poses: NDArray[np.float64],
+    poses: FloatArray,
     diag: dict[str, Any],
     method: str,
     config: Any,

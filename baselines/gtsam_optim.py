@@ -31,7 +31,6 @@ from typing import Any, Literal
 
 import gtsam
 import numpy as np
-from numpy.typing import NDArray
 
 from baselines.gtsam_graph import (
     AnchorPrior,
@@ -51,8 +50,8 @@ from linslam.errors import InputError, SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.spanning import spanning_tree_guess
+from linslam.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 Ordering = Literal["COLAMD", "METIS", "NATURAL"]
 LinearSolver = Literal[
     "MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR", "SEQUENTIAL_CHOLESKY", "SEQUENTIAL_QR", "CHOLMOD"

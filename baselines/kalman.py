@@ -27,10 +27,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-Array = NDArray[np.float64]
-ResidualFn = Callable[[Array, Array], Array]
+from linslam.types import FloatArray, IntArray
+
+ResidualFn = Callable[[FloatArray, FloatArray], FloatArray]
 
 
 class ExtendedKalmanFilter:
@@ -68,28 +69,28 @@ class ExtendedKalmanFilter:
         self._P[:d, :d] = P0
         self.dim = d
         """Current state dimension."""
-        self.F: Array = np.eye(d)
+        self.F: FloatArray = np.eye(d)
         """Jacobian of the last prediction with respect to its source block."""
-        self.Q: Array = np.zeros((d, d))
+        self.Q: FloatArray = np.zeros((d, d))
         """Noise added to the block appended by the last prediction."""
-        self.H: Array = np.zeros((0, d))
+        self.H: FloatArray = np.zeros((0, d))
         """Measurement Jacobian of the last update (columns `cols` of the state)."""
-        self.R: Array = np.zeros((0, 0))
+        self.R: FloatArray = np.zeros((0, 0))
         """Measurement noise of the last update."""
-        self.y: Array = np.zeros(0)
+        self.y: FloatArray = np.zeros(0)
         """Innovation of the last update."""
-        self.S: Array = np.zeros((0, 0))
+        self.S: FloatArray = np.zeros((0, 0))
         """Innovation covariance of the last update."""
-        self.K: Array = np.zeros((d, 0))
+        self.K: FloatArray = np.zeros((d, 0))
         """Kalman gain of the last update."""
 
     @property
-    def x(self) -> Array:
+    def x(self) -> FloatArray:
         """Mean of the active state (a view)."""
         return self._x[: self.dim]
 
     @property
-    def P(self) -> Array:
+    def P(self) -> FloatArray:
         """Covariance of the active state (a view; pending corrections are applied first)."""
         self.flush()
         return self._P[: self.dim, : self.dim]
@@ -101,14 +102,14 @@ class ExtendedKalmanFilter:
             self._rank = 0
             self._apply(self._U[: self.dim, :r], self._W[: self.dim, :r])
 
-    def _apply(self, U: Array, W: Array) -> None:
+    def _apply(self, U: FloatArray, W: FloatArray) -> None:
         k = self.dim
         X = self._scratch[: k * k].reshape(k, k)  # contiguous, allocated once
         np.matmul(U, W.T, out=X)
         P = self._P[:k, :k]
         np.subtract(P, X, out=P)
 
-    def _columns(self, sel: NDArray[np.int64]) -> Array:
+    def _columns(self, sel: IntArray) -> FloatArray:
         """P[:, sel] including pending corrections, shape (dim, len(sel))."""
         k, r = self.dim, self._rank
         out = self._P[:k, sel]
@@ -116,7 +117,7 @@ class ExtendedKalmanFilter:
             out -= self._U[:k, :r] @ self._W[sel, :r].T
         return out
 
-    def _defer(self, U: Array, W: Array) -> None:
+    def _defer(self, U: FloatArray, W: FloatArray) -> None:
         """Record the correction P -= U W^T (U, W of shape (dim, c))."""
         c = U.shape[1]
         if self._rank + c > self.max_pending_rank:

@@ -28,7 +28,6 @@ from typing import Any, Literal
 
 import gtsam
 import numpy as np
-from numpy.typing import NDArray
 
 from baselines.gtsam_graph import (
     AnchorPrior,
@@ -41,8 +40,7 @@ from baselines.gtsam_graph import (
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
-
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray, IntArray
 
 
 class LagoNoiseWarning(UserWarning):
@@ -67,7 +65,7 @@ class LagoConfig:
     """Sigma (m and rad) of the prior on the anchor pose."""
 
 
-def missing_odometry(graph: PoseGraph) -> NDArray[np.int64]:
+def missing_odometry(graph: PoseGraph) -> IntArray:
     """Poses k whose edge (k, k+1) (either direction) is missing from the graph."""
     n = graph.n_poses
     lo = np.minimum(graph.i, graph.j)

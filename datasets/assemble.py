@@ -9,15 +9,12 @@ odometry edge that reaches it first, then its loop closures (earlier pose i < la
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from datasets.noise import NoiseModel
 from linslam import se2
 from linslam.graph import EdgeKind, PoseGraph
-
-IntArray = NDArray[np.int64]
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray, IntArray
 
 
 def streams(seed: int, count: int) -> list[np.random.Generator]:

@@ -19,11 +19,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from linslam.errors import InputError
 from linslam.geo import HANGZHOU, LocalProjection
 from linslam.graph import GpsFixes, PoseGraph
+from linslam.types import BoolArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ class GpsConfig:
         return LocalProjection(self.origin_lat, self.origin_lon)
 
 
-def scheduled_nodes(n_poses: int, config: GpsConfig) -> NDArray[np.int64]:
+def scheduled_nodes(n_poses: int, config: GpsConfig) -> IntArray:
     """Poses that a fix is scheduled for (before dropouts), increasing."""
     if config.rate_hz is None:
         assert config.every is not None
@@ -79,7 +80,7 @@ def scheduled_nodes(n_poses: int, config: GpsConfig) -> NDArray[np.int64]:
 
 def synthesize_gps_labelled(
     truth: ArrayLike, config: GpsConfig, rng: np.random.Generator
-) -> tuple[GpsFixes, NDArray[np.bool_]]:
+) -> tuple[GpsFixes, BoolArray]:
     """Fixes of the true positions and a mask of the fixes given a multipath offset."""
     T = np.asarray(truth, dtype=np.float64)
     nodes = scheduled_nodes(len(T), config)

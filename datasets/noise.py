@@ -31,12 +31,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from linslam import se2
 from linslam.errors import InputError
-
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray
 
 
 def _check_spd(S: FloatArray, what: str) -> None:

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+from datasets.registry import data_dir
 from linslam.cost import graph_cost
 from linslam.io import read_graph
 from linslam.io.atomic import atomic_write
@@ -82,7 +82,7 @@ def run(data: Path, repeats: int) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--data", default=os.environ.get("LINSLAM_DATA", "../shared/datasets"))
+    parser.add_argument("--data", default=str(data_dir()), help="data directory (LINSLAM_DATA)")
     parser.add_argument("--out", help="write the figures as JSON here")
     args = parser.parse_args()
     results = run(Path(args.data), args.repeats)

@@ -11,12 +11,12 @@ in every repeat. The data directory defaults to $LINSLAM_DATA, else ../shared/da
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import warnings
 from pathlib import Path
 
+from datasets.registry import data_dir
 from linslam.cost import graph_cost
 from linslam.io import read_graph
 from linslam.methods import get_method
@@ -37,8 +37,7 @@ DATASETS = ("intel.g2o", "manhattan.g2o")
 
 
 def default_data_dir() -> Path:
-    here = Path(__file__).resolve().parents[1]
-    return Path(os.environ.get("LINSLAM_DATA", str(here.parent / "shared" / "datasets")))
+    return data_dir()
 
 
 def bench(data: Path, methods: list[str], repeat: int) -> list[dict[str, object]]:

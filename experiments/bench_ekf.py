@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.ekf import STEP_UPDATE, EkfConfig, solve
+from datasets.registry import data_dir
 from linslam import se2
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph
@@ -87,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--data", type=Path, default=Path(os.environ.get(
-        "LINSLAM_DATA", Path(__file__).resolve().parents[2] / "shared" / "datasets")))
+    parser.add_argument("--data", type=Path, default=data_dir())
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)

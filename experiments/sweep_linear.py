@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any, get_args
 
 import numpy as np
-from numpy.typing import NDArray
 
+from datasets.registry import data_dir
 from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.backend import finish_linear, solve_virtual
@@ -51,6 +51,7 @@ from linslam.linear.config import (
 from linslam.linear.equations import build_edge_equations
 from linslam.metrics import trajectory_error
 from linslam.spanning import spanning_tree_guess
+from linslam.types import FloatArray
 
 AXIS_LENGTHS = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 FORMS: tuple[EquationForm, ...] = get_args(EquationForm)
@@ -69,8 +70,8 @@ KNOBS = (
 
 
 def gtsam_optimum(
-    graph: PoseGraph, start: NDArray[np.float64] | None = None, max_iterations: int = 500
-) -> NDArray[np.float64]:
+    graph: PoseGraph, start: FloatArray | None = None, max_iterations: int = 500
+) -> FloatArray:
     """GTSAM LM to convergence from `start` (default: the spanning-tree guess), with a prior
     on the anchor pose. Generated graphs start from their truth: from the spanning tree, LM
     stops in a local minimum on some of the noisier ones."""
@@ -415,7 +416,7 @@ def main(argv: list[str] | None = None) -> None:
     m.add_argument("csv", type=Path)
     r = sub.add_parser("real", help="the presets on the real data sets")
     r.add_argument(
-        "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "datasets"
+        "--data", type=Path, default=data_dir()
     )
     r.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)

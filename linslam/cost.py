@@ -9,25 +9,25 @@ the same way (tests check it against `gtsam.NonlinearFactorGraph.error`).
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.graph import PoseGraph
+from linslam.types import FloatArray
 
 
-def edge_residuals(graph: PoseGraph, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+def edge_residuals(graph: PoseGraph, poses: FloatArray) -> FloatArray:
     """Tangent-space residual of every edge, shape (m, 3)."""
     T_i_j = se2.between(poses[graph.i], poses[graph.j])
     return se2.log(se2.between(graph.measurement, T_i_j))
 
 
-def edge_costs(graph: PoseGraph, poses: NDArray[np.float64]) -> NDArray[np.float64]:
+def edge_costs(graph: PoseGraph, poses: FloatArray) -> FloatArray:
     """0.5 * e^T I e per edge, shape (m,)."""
     e = edge_residuals(graph, poses)
     return 0.5 * np.einsum("mi,mij,mj->m", e, graph.information, e)
 
 
-def graph_cost(graph: PoseGraph, poses: NDArray[np.float64]) -> float:
+def graph_cost(graph: PoseGraph, poses: FloatArray) -> float:
     """Sum of the edge costs: GTSAM's `graph.error` without the anchor prior.
 
     With the anchor prior at the estimate's own anchor pose (how our GTSAM back-ends fix the

@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
+from linslam.types import FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -19,7 +18,7 @@ class Estimate:
     solve, scale, rotations, refinement).
     """
 
-    poses: NDArray[np.float64]
+    poses: FloatArray
     """Estimated poses (x, y, theta), shape (n, 3), in the graph's pose order."""
     method: str
     """Registered name of the back-end that produced it."""

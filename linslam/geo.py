@@ -13,8 +13,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from pyproj import Geod, Transformer
+
+from linslam.types import FloatArray
 
 #: default origin of synthesised GPS: Hangzhou
 HANGZHOU = (30.27, 120.15)
@@ -45,12 +47,12 @@ class LocalProjection:
         )
         return Transformer.from_crs(proj, "EPSG:4326", always_xy=True)
 
-    def to_planar(self, lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
+    def to_planar(self, lat: ArrayLike, lon: ArrayLike) -> FloatArray:
         """(k, 2) east/north metres of geodetic points in degrees."""
         x, y = self._forward.transform(np.asarray(lon, float), np.asarray(lat, float))
         return np.stack([np.asarray(x, float), np.asarray(y, float)], axis=-1)
 
-    def to_geodetic(self, xy: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def to_geodetic(self, xy: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(lat, lon) in degrees of (k, 2) planar points."""
         p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         lon, lat = self._inverse.transform(p[:, 0], p[:, 1])

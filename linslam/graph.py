@@ -20,9 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from linslam.errors import GraphError
-
-IntArray = NDArray[np.int64]
-FloatArray = NDArray[np.float64]
+from linslam.types import BoolArray, FloatArray, IntArray
 
 
 class EdgeKind(enum.IntEnum):
@@ -218,7 +216,7 @@ class PoseGraph:
         dup[first] = False
         return np.flatnonzero(dup)
 
-    def with_edges(self, keep: NDArray[np.bool_] | IntArray) -> PoseGraph:
+    def with_edges(self, keep: BoolArray | IntArray) -> PoseGraph:
         """A copy keeping only the selected edges (a boolean mask or indices)."""
         sel = np.asarray(keep)
         return replace(

@@ -1,7 +1,8 @@
 """The registry of back-ends: a name -> (config type, default config, solve function).
 
-Back-end modules register themselves on import; `get_method` imports the modules that provide
-back-ends (`linslam.linear`, `baselines.*`) on first use, so the CLI and the experiment runner
+Back-end modules register themselves on import. The modules that provide back-ends are named by
+entry points in the group `linslam.methods` (pyproject.toml), so the core never names the
+packages above it; `get_method` imports them on first use, and the CLI and the experiment runner
 find every method by name without back-ends importing each other.
 """
 
@@ -19,12 +20,15 @@ from linslam.graph import PoseGraph
 
 SolveFn = Callable[[PoseGraph, Any], Estimate]
 
-#: modules that register back-ends when imported
-PROVIDERS = (
-    "linslam.linear.backend",
-    "baselines.gtsam_backends",
-    "baselines.ekf",
-)
+#: the entry-point group whose entries name the modules that register back-ends
+ENTRY_POINT_GROUP = "linslam.methods"
+
+
+def providers() -> list[str]:
+    """The modules that register back-ends, from the installed entry points."""
+    from importlib.metadata import entry_points
+
+    return sorted({ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)})
 
 
 @dataclass(frozen=True)
@@ -61,13 +65,8 @@ def _load_providers() -> None:
     if _loaded:
         return
     _loaded = True
-    for module in PROVIDERS:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as err:
-            # a provider that is not written yet is simply absent; a broken import is a bug
-            if err.name != module and not module.startswith(str(err.name)):
-                raise
+    for module in providers():
+        importlib.import_module(module)
 
 
 def available_methods() -> dict[str, Method]:

@@ -10,11 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam import se2
-
-Array = NDArray[np.float64]
+from linslam.types import FloatArray
 
 
 @dataclass(frozen=True)
@@ -28,14 +26,14 @@ class Alignment:
     scale: float = 1.0
     """Scale factor (1 for an SE(2) alignment)."""
 
-    def apply(self, poses: Array) -> Array:
+    def apply(self, poses: FloatArray) -> FloatArray:
         """Apply to poses (positions and headings)."""
         z = se2.position_complex(poses)
         w = self.scale * np.exp(1j * self.angle) * z + self.translation
         return np.stack([w.real, w.imag, se2.wrap_angle(poses[:, 2] + self.angle)], axis=-1)
 
 
-def align(poses_est: Array, poses_ref: Array, with_scale: bool = False) -> Alignment:
+def align(poses_est: FloatArray, poses_ref: FloatArray, with_scale: bool = False) -> Alignment:
     """The similarity (or rigid motion) that best maps est's positions onto ref's."""
     a = se2.position_complex(poses_est)
     b = se2.position_complex(poses_ref)
@@ -66,7 +64,7 @@ class TrajectoryError:
 
 
 def trajectory_error(
-    poses_est: Array, poses_ref: Array, with_scale: bool = False
+    poses_est: FloatArray, poses_ref: FloatArray, with_scale: bool = False
 ) -> TrajectoryError:
     """ATE and rotation error after an SE(2) (or Sim(2)) alignment of est onto ref."""
     al = align(poses_est, poses_ref, with_scale)
@@ -81,7 +79,9 @@ def trajectory_error(
     )
 
 
-def relative_pose_error(poses_est: Array, poses_ref: Array, delta: int = 1) -> tuple[float, float]:
+def relative_pose_error(
+    poses_est: FloatArray, poses_ref: FloatArray, delta: int = 1
+) -> tuple[float, float]:
     """(translation RMSE, rotation RMSE) of relative motions over `delta` steps."""
     e = se2.between(poses_est[:-delta], poses_est[delta:])
     r = se2.between(poses_ref[:-delta], poses_ref[delta:])

@@ -9,18 +9,18 @@ g2o's `EDGE_SE2` measurement. `log`/`exp` are the SE(2) exponential coordinates,
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-Array = NDArray[np.float64]
+from linslam.types import ComplexArray, FloatArray
 
 
-def wrap_angle(theta: ArrayLike) -> Array:
+def wrap_angle(theta: ArrayLike) -> FloatArray:
     """Angles wrapped to [-pi, pi)."""
     t = np.asarray(theta, dtype=np.float64)
     return (t + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def compose(T_a_b: ArrayLike, T_b_c: ArrayLike) -> Array:
+def compose(T_a_b: ArrayLike, T_b_c: ArrayLike) -> FloatArray:
     """T_a_c = T_a_b * T_b_c."""
     a = np.asarray(T_a_b, dtype=np.float64)
     b = np.asarray(T_b_c, dtype=np.float64)
@@ -30,7 +30,7 @@ def compose(T_a_b: ArrayLike, T_b_c: ArrayLike) -> Array:
     return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
 
 
-def inverse(T_a_b: ArrayLike) -> Array:
+def inverse(T_a_b: ArrayLike) -> FloatArray:
     """T_b_a = T_a_b^-1."""
     a = np.asarray(T_a_b, dtype=np.float64)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
@@ -39,7 +39,7 @@ def inverse(T_a_b: ArrayLike) -> Array:
     return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
 
 
-def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> Array:
+def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> FloatArray:
     """T_i_j = T_w_i^-1 * T_w_j: the pose of j in the frame of i."""
     a = np.asarray(T_w_i, dtype=np.float64)
     b = np.asarray(T_w_j, dtype=np.float64)
@@ -51,7 +51,7 @@ def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> Array:
     )
 
 
-def _sinc_terms(theta: Array) -> tuple[Array, Array]:
+def _sinc_terms(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(sin(t)/t, (1 - cos(t))/t), with their series near t = 0."""
     small = np.abs(theta) < 1e-5
     t = np.where(small, 1.0, theta)
@@ -62,7 +62,7 @@ def _sinc_terms(theta: Array) -> tuple[Array, Array]:
     return a, b
 
 
-def log(T: ArrayLike) -> Array:
+def log(T: ArrayLike) -> FloatArray:
     """SE(2) logarithm (v_x, v_y, omega), as `gtsam.Pose2.Logmap`."""
     p = np.asarray(T, dtype=np.float64)
     w = wrap_angle(p[..., 2])
@@ -73,7 +73,7 @@ def log(T: ArrayLike) -> Array:
     return np.stack([vx, vy, w], axis=-1)
 
 
-def exp(xi: ArrayLike) -> Array:
+def exp(xi: ArrayLike) -> FloatArray:
     """SE(2) exponential of (v_x, v_y, omega), as `gtsam.Pose2.Expmap`."""
     v = np.asarray(xi, dtype=np.float64)
     a, b = _sinc_terms(v[..., 2])
@@ -82,7 +82,7 @@ def exp(xi: ArrayLike) -> Array:
     return np.stack([x, y, wrap_angle(v[..., 2])], axis=-1)
 
 
-def to_matrix(T: ArrayLike) -> Array:
+def to_matrix(T: ArrayLike) -> FloatArray:
     """Homogeneous 3x3 matrices of shape (..., 3, 3)."""
     p = np.asarray(T, dtype=np.float64)
     c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
@@ -93,32 +93,32 @@ def to_matrix(T: ArrayLike) -> Array:
     return M
 
 
-def from_matrix(M: ArrayLike) -> Array:
+def from_matrix(M: ArrayLike) -> FloatArray:
     """Poses from homogeneous 3x3 matrices (the rotation part is read by atan2)."""
     m = np.asarray(M, dtype=np.float64)
     return np.stack([m[..., 0, 2], m[..., 1, 2], np.arctan2(m[..., 1, 0], m[..., 0, 0])], axis=-1)
 
 
-def position_complex(T: ArrayLike) -> NDArray[np.complex128]:
+def position_complex(T: ArrayLike) -> ComplexArray:
     """Positions as complex numbers x + iy."""
     p = np.asarray(T, dtype=np.float64)
     return p[..., 0] + 1j * p[..., 1]
 
 
-def rotation_complex(T: ArrayLike) -> NDArray[np.complex128]:
+def rotation_complex(T: ArrayLike) -> ComplexArray:
     """Orientations as unit complex numbers e^{i theta}."""
     p = np.asarray(T, dtype=np.float64)
     return np.exp(1j * p[..., 2])
 
 
-def from_complex(position: ArrayLike, rotation: ArrayLike) -> Array:
+def from_complex(position: ArrayLike, rotation: ArrayLike) -> FloatArray:
     """Poses from complex positions and complex headings (the heading's modulus is ignored)."""
     z = np.asarray(position, dtype=np.complex128)
     r = np.asarray(rotation, dtype=np.complex128)
     return np.stack([z.real, z.imag, np.angle(r)], axis=-1)
 
 
-def adjoint(T: ArrayLike) -> Array:
+def adjoint(T: ArrayLike) -> FloatArray:
     """Adjoint matrices Ad(T), shape (..., 3, 3): Ad(T) xi = log(T exp(xi) T^-1) to first order."""
     p = np.asarray(T, dtype=np.float64)
     c, s = np.cos(p[..., 2]), np.sin(p[..., 2])

@@ -15,6 +15,7 @@ from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 
 from linslam import se2
 from linslam.graph import EdgeKind, PoseGraph
+from linslam.types import FloatArray
 
 
 def spanning_tree_edges(graph: PoseGraph, root: int | None = None) -> tuple[NDArray, NDArray]:
@@ -60,7 +61,7 @@ def spanning_tree_edges(graph: PoseGraph, root: int | None = None) -> tuple[NDAr
     return parent, parent_edge
 
 
-def spanning_tree_guess(graph: PoseGraph, root: int | None = None) -> NDArray[np.float64]:
+def spanning_tree_guess(graph: PoseGraph, root: int | None = None) -> FloatArray:
     """Initial poses (n, 3) by composing measurements along the spanning tree.
 
     The root of each component sits at the origin; in the anchor's component that is the

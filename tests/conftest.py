@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
-_DEFAULT = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"
-
-
-def data_dir() -> Path:
-    """LINSLAM_DATA, else ../shared/datasets next to the checkout."""
-    return Path(os.environ.get("LINSLAM_DATA", str(_DEFAULT)))
+from datasets.registry import data_dir
 
 
 @pytest.fixture(scope="session")

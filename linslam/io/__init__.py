@@ -7,9 +7,6 @@ read-write-read round trip gives identical numbers.
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
-
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.io._graphfile import G2O, TORO
@@ -26,6 +23,7 @@ from linslam.io.trajectory import (
     write_trajectory_csv,
     write_tum,
 )
+from linslam.types import FloatArray
 
 __all__ = [
     "atomic_write",
@@ -72,7 +70,7 @@ def read_graph(path: PathLike) -> PoseGraph:
     return read_toro(path) if _is_toro(path) else read_g2o(path)
 
 
-def write_graph(path: PathLike, graph: PoseGraph, poses: NDArray[np.float64] | None = None) -> None:
+def write_graph(path: PathLike, graph: PoseGraph, poses: FloatArray | None = None) -> None:
     """Write a pose graph, TORO for `.graph` and g2o otherwise.
 
     With `poses` (for example an estimate) those are written as the vertices, followed by the

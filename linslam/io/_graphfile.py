@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.errors import GraphError, InputError
 from linslam.graph import PoseGraph
@@ -32,6 +31,7 @@ from linslam.io._lines import (
     write_lines,
 )
 from linslam.io.atomic import atomic_write
+from linslam.types import BoolArray, FloatArray, IntArray
 
 FIX_TAG = "FIX"
 
@@ -59,8 +59,8 @@ TORO = GraphFormat("TORO", "VERTEX2", "EDGE2", ((0, 0), (0, 1), (1, 1), (2, 2), 
 
 
 def _locate(
-    wanted: NDArray[np.int64], ids_sorted: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    wanted: IntArray, ids_sorted: IntArray
+) -> tuple[IntArray, BoolArray]:
     """Index of each wanted id in the sorted ids, and whether it is there at all."""
     idx = np.searchsorted(ids_sorted, wanted)
     clipped = np.minimum(idx, max(len(ids_sorted) - 1, 0))
@@ -122,7 +122,7 @@ def read_graph_file(path: PathLike, fmt: GraphFormat) -> PoseGraph:
     require_finite(vertex_poses, vertex_lines, vtag, source)
     fixed_ids = np.array(fix_ids, dtype=np.int64)
 
-    initial: NDArray[np.float64] | None
+    initial: FloatArray | None
     if len(vertex_ids):
         rep = first_repeat(vertex_ids)
         if rep is not None:
@@ -151,7 +151,7 @@ def read_graph_file(path: PathLike, fmt: GraphFormat) -> PoseGraph:
             source,
             int(edge_lines[edge]),
         )
-    fixed: NDArray[np.int64] | None = None
+    fixed: IntArray | None = None
     if len(fixed_ids):
         fixed, fix_found = _locate(fixed_ids, ids_sorted)
         if not fix_found.all():
@@ -190,7 +190,7 @@ def read_graph_file(path: PathLike, fmt: GraphFormat) -> PoseGraph:
         raise err.located(source, int(edge_lines[e])) from None
 
 
-def graph_lines(graph: PoseGraph, fmt: GraphFormat, poses: NDArray[np.float64] | None):
+def graph_lines(graph: PoseGraph, fmt: GraphFormat, poses: FloatArray | None):
     """The lines of the file: vertices (when there are poses), FIX, then edges."""
     ids = graph.ids
     if poses is not None:
@@ -209,7 +209,7 @@ def write_graph_file(
     path: PathLike,
     graph: PoseGraph,
     fmt: GraphFormat,
-    poses: NDArray[np.float64] | None = None,
+    poses: FloatArray | None = None,
 ) -> None:
     """Write `graph` with its original vertex ids, atomically.
 

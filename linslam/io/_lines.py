@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from linslam.errors import InputError
+from linslam.types import FloatArray, IntArray
 
 PathLike = str | os.PathLike[str]
 
@@ -117,7 +118,7 @@ def parse_int(text: str, what: str, source: str, line: int) -> int:
 
 
 def require_finite(
-    values: NDArray[np.float64], lines: NDArray[np.int64], what: str, source: str
+    values: FloatArray, lines: IntArray, what: str, source: str
 ) -> None:
     """Raise an `InputError` at the line of the first row of `values` holding NaN or inf."""
     if values.size == 0:
@@ -130,7 +131,7 @@ def require_finite(
         raise InputError(f"non-finite value {value!r} in {what}", source, int(lines[row]))
 
 
-def first_repeat(values: NDArray[np.int64]) -> int | None:
+def first_repeat(values: IntArray) -> int | None:
     """Index of the first element (in order) that repeats an earlier one, or None."""
     if len(values) == 0:
         return None
@@ -205,7 +206,7 @@ def csv_rows(path: PathLike, header: Sequence[str]) -> Iterator[tuple[int, list[
 
 def id_value_rows(
     path: PathLike, header: Sequence[str], row_what: str
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+) -> tuple[IntArray, FloatArray, IntArray]:
     """(ids, finite values (k, len(header) - 1), line numbers) of a CSV `id,v1,v2,...`.
 
     The first column is an integer id, the rest are numbers; `row_what` names a row in the

@@ -8,12 +8,10 @@ use. `FIX id ...` marks fixed poses (the first is the default anchor). Vertex id
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
-
 from linslam.graph import PoseGraph
 from linslam.io._graphfile import G2O, read_graph_file, write_graph_file
 from linslam.io._lines import PathLike
+from linslam.types import FloatArray
 
 
 def read_g2o(path: PathLike) -> PoseGraph:
@@ -21,6 +19,6 @@ def read_g2o(path: PathLike) -> PoseGraph:
     return read_graph_file(path, G2O)
 
 
-def write_g2o(path: PathLike, graph: PoseGraph, poses: NDArray[np.float64] | None = None) -> None:
+def write_g2o(path: PathLike, graph: PoseGraph, poses: FloatArray | None = None) -> None:
     """Write a g2o file: `poses` (else `graph.initial`) as vertices, FIX, then the edges."""
     write_graph_file(path, graph, G2O, poses)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.errors import InputError
 from linslam.io._lines import (
@@ -20,13 +19,14 @@ from linslam.io._lines import (
     write_lines,
 )
 from linslam.io.atomic import atomic_write
+from linslam.types import FloatArray, IntArray
 
 GPS_HEADER = ("node", "lat", "lon", "sigma_m")
 
 
 def read_gps_csv(
     path: PathLike,
-) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
     """Read (node ids, lat, lon, sigma_m); latitudes within +-90, longitudes within +-180."""
     source = source_name(path)
     nodes, rows, lines_arr = id_value_rows(path, GPS_HEADER, "the GPS fix")

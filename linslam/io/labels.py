@@ -14,12 +14,13 @@ from linslam.errors import InputError
 from linslam.graph import EdgeKind
 from linslam.io._lines import PathLike, csv_rows, first_repeat, parse_int, source_name, write_lines
 from linslam.io.atomic import atomic_write
+from linslam.types import IntArray
 
 LABELS_HEADER = ("edge", "kind")
 _LABELS = tuple(k.label for k in EdgeKind)
 
 
-def read_labels_csv(path: PathLike) -> tuple[NDArray[np.int64], NDArray[np.int8]]:
+def read_labels_csv(path: PathLike) -> tuple[IntArray, NDArray[np.int8]]:
     """Read (edge indices, `EdgeKind` codes); indices must be distinct and >= 0."""
     source = source_name(path)
     edges: list[int] = []

@@ -6,12 +6,10 @@ entries come in the order I11 I12 I22 I33 I13 I23.
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
-
 from linslam.graph import PoseGraph
 from linslam.io._graphfile import TORO, read_graph_file, write_graph_file
 from linslam.io._lines import PathLike
+from linslam.types import FloatArray
 
 
 def read_toro(path: PathLike) -> PoseGraph:
@@ -19,6 +17,6 @@ def read_toro(path: PathLike) -> PoseGraph:
     return read_graph_file(path, TORO)
 
 
-def write_toro(path: PathLike, graph: PoseGraph, poses: NDArray[np.float64] | None = None) -> None:
+def write_toro(path: PathLike, graph: PoseGraph, poses: FloatArray | None = None) -> None:
     """Write a TORO file: `poses` (else `graph.initial`) as vertices, then the edges."""
     write_graph_file(path, graph, TORO, poses)

@@ -12,7 +12,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.errors import InputError
 from linslam.io._lines import (
@@ -27,9 +26,7 @@ from linslam.io._lines import (
     write_lines,
 )
 from linslam.io.atomic import atomic_write
-
-IntArray = NDArray[np.int64]
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray, IntArray
 
 TRAJECTORY_HEADER = ("id", "x", "y", "theta")
 TUM_COMMENT = "# timestamp x y z qx qy qz qw\n"

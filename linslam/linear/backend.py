@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.config import to_dict
@@ -48,8 +47,7 @@ from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, normal_matrix
 from linslam.methods import register
-
-ComplexArray = NDArray[np.complex128]
+from linslam.types import ComplexArray, FloatArray
 
 
 @dataclass(frozen=True)
@@ -246,8 +244,8 @@ def finish_linear(
 
 
 def to_graph_frame(
-    graph: PoseGraph, poses: NDArray[np.float64], anchor: int
-) -> NDArray[np.float64]:
+    graph: PoseGraph, poses: FloatArray, anchor: int
+) -> FloatArray:
     """Move `poses` rigidly so the anchor sits at the file's pose for it (else the identity)."""
     target = graph.initial[anchor] if graph.initial is not None else np.zeros(3)
     G = se2.compose(target, se2.inverse(poses[anchor]))

@@ -38,10 +38,7 @@ from numpy.typing import NDArray
 from linslam.graph import PoseGraph
 from linslam.linear.config import EdgeVariance, EquationForm
 from linslam.linear.variance import equation_variances
-
-ComplexArray = NDArray[np.complex128]
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from linslam.types import BoolArray, ComplexArray, FloatArray, IntArray
 
 #: the node-from-virtual relation p_i = NODE_Y * p_iy + NODE_X * p_ix
 NODE_Y = 1.0 / (1.0 - 1j)
@@ -210,7 +207,7 @@ def stack(*systems: EquationSystem) -> EquationSystem:
 
 def coincident_edges(
     graph: PoseGraph, axis_length: float = 1.0, eps: float = 1e-9
-) -> NDArray[np.bool_]:
+) -> BoolArray:
     """Edges with j_x or j_y within `eps` of i_x or i_y in frame i, shape (m,)."""
     _, z_jx, z_jy = local_virtual_points(graph.measurement, axis_length)
     anchors = np.array([axis_length, 1j * axis_length])

@@ -22,15 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize
-
-FloatArray = NDArray[np.float64]
-ComplexArray = NDArray[np.complex128]
+from linslam.types import ComplexArray, FloatArray, IntArray
 
 
 def rotation_matrices(theta: FloatArray) -> FloatArray:
@@ -40,8 +37,8 @@ def rotation_matrices(theta: FloatArray) -> FloatArray:
 
 
 def assemble_normal(
-    i: NDArray[np.int64],
-    j: NDArray[np.int64],
+    i: IntArray,
+    j: IntArray,
     Ai: FloatArray,
     Aj: FloatArray,
     weight: FloatArray,

@@ -16,13 +16,9 @@ theta_i = arg sum_k P_k conj(Q_k) (`closed_form_angles`), used by the tests as a
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.graph import PoseGraph
-
-ComplexArray = NDArray[np.complex128]
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from linslam.types import ComplexArray, FloatArray, IntArray
 
 
 def correspondences(

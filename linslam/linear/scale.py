@@ -19,14 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.graph import PoseGraph
 from linslam.linear.config import ScaleTerms
 from linslam.linear.equations import node_positions
-
-ComplexArray = NDArray[np.complex128]
-FloatArray = NDArray[np.float64]
+from linslam.types import BoolArray, ComplexArray, FloatArray
 
 #: a root of dJ/drho counts as real when |Im| <= this times max(1, |root|)
 REAL_ROOT_TOL = 1e-7
@@ -42,7 +39,7 @@ class ScaleChoice:
     """J(rho) = A rho^4 + B rho^3 + C rho^2 + D rho + E as [A, B, C, D, E]."""
     roots: ComplexArray
     """All roots of dJ/drho (up to three)."""
-    is_real: NDArray[np.bool_]
+    is_real: BoolArray
     """Which roots count as real."""
     J_at_roots: FloatArray
     """J at the real part of each root (NaN for a discarded complex root)."""

@@ -22,6 +22,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from linslam.errors import InputError, SolverError
+from linslam.types import FloatArray
 
 Solver = Literal["auto", "cholmod", "scipy"]
 
@@ -66,7 +67,7 @@ class Factorization:
     number's growth; a cheap conditioning indicator)."""
 
 
-def normal_matrix(A: sp.spmatrix, weight: NDArray[np.float64]) -> sp.csc_matrix:
+def normal_matrix(A: sp.spmatrix, weight: FloatArray) -> sp.csc_matrix:
     """A^H diag(weight) A as a CSC matrix, exactly Hermitian.
 
     The product leaves rounding-level asymmetry, and imaginary parts on the diagonal that

@@ -29,11 +29,9 @@ from __future__ import annotations
 from typing import get_args
 
 import numpy as np
-from numpy.typing import NDArray
 
 from linslam.linear.config import EdgeVariance
-
-FloatArray = NDArray[np.float64]
+from linslam.types import FloatArray
 
 
 def covariances(information: FloatArray) -> FloatArray:

@@ -11,15 +11,14 @@ from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.graph import PoseGraph
-
-Array = NDArray[np.float64]
+from linslam.types import FloatArray
 
 
 def graph_from_truth(
-    truth: Array,
+    truth: FloatArray,
     i: NDArray,
     j: NDArray,
-    information: Array | None = None,
+    information: FloatArray | None = None,
     noise_rng: np.random.Generator | None = None,
     name: str = "test",
     with_initial: bool = False,
@@ -49,7 +48,7 @@ def graph_from_truth(
     )
 
 
-def random_walk(n: int, rng: np.random.Generator, step: float = 1.0) -> Array:
+def random_walk(n: int, rng: np.random.Generator, step: float = 1.0) -> FloatArray:
     """Poses of a wandering robot: forward steps with random turns."""
     T = np.zeros((n, 3))
     T[0] = [rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)]
@@ -108,7 +107,7 @@ def tree_with_chords(n: int, n_chords: int, rng: np.random.Generator, **kw) -> P
     return graph_from_truth(truth, np.array(i), np.array(j), name="tree", **kw)
 
 
-def special_steps(L: float) -> list[Array]:
+def special_steps(L: float) -> list[FloatArray]:
     """Relative poses whose virtual points coincide at axis length L, and degenerate motions:
     j_x on i_x, j_x on i_y, j_y on i_x, j_y on i_y, the identity (both coincide), a zero-length
     edge with a turn (a pure rotation) and a pure half turn."""

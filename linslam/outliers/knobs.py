@@ -1,0 +1,103 @@
+"""`OutlierKnobs`: the outlier-removal fields, declared once and inherited by back-end configs.
+
+`linslam.linear.config.LinearConfig` and `baselines.gtsam_optim.LMConfig` both inherit this
+frozen dataclass, so `--set outlier_removal=true` (and every other `outlier_*` knob) means the
+same on `linear-*` and on `gtsam-lm` and its robust variants. The defaults were chosen on
+generated Manhattan-like graphs with 5 % and 10 % false loop closures of each Vertigo policy,
+5 seeds (see `linslam.outliers.detect`'s module docstring for the figures and the reasons).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from linslam.errors import InputError
+
+UnsupportedPolicy = Literal["keep", "drop"]
+
+
+@dataclass(frozen=True)
+class OutlierKnobs:
+    """Outlier removal before the solve (paper section 6), its prior and its decision rule."""
+
+    outlier_removal: bool = False
+    """Remove edges whose measurement disagrees with the same relative pose composed along
+    other paths (paper section 6) before the back-end runs; the removed edges are listed in
+    `diagnostics["rejected_edges"]` and the time is the phase `outlier_removal`."""
+    outlier_unsupported: UnsupportedPolicy = "drop"
+    """What happens to a non-odometry edge with fewer than `outlier_min_support` alternative
+    transforms: "keep" it (it cannot be verified) or "drop" it. Odometry edges (consecutive
+    poses, |i - j| = 1) are never dropped for lack of support. "drop" is the default because a
+    false loop closure between unrelated places has no short path beside it (on the measured
+    graphs "keep" leaves recall of random outliers at 0)."""
+    outlier_iqr_k: float = 1.5
+    """k of the IQR fence [Q1 - k IQR, Q3 + k IQR] per component (Tukey's 1.5)."""
+    outlier_max_paths: int = 4
+    """At most this many alternatives of each length (parallel edge, 2 and 3 edges) per edge,
+    those with the lowest summed prior outlier probability."""
+    outlier_max_length: int = 3
+    """Longest path composed, in edges: 3 is the paper's (parallel edges, 2- and 3-edge
+    paths); 4 and 5 (beyond the paper) verify loop closures whose neighbourhood has no
+    3-edge cycle through them."""
+    outlier_min_support: int = 1
+    """Fewest alternative transforms for the IQR test to decide an edge; with fewer the edge
+    follows `outlier_unsupported`."""
+    outlier_sigma_thres1: float | None = None
+    """sigma_thres1 of the paper's prior: an edge with sigma^2 < sigma_thres1^2 has outlier
+    probability `outlier_prior_low` (sigma^2 is the mean of the diagonal of the edge's
+    covariance, as the linear back-end's "paper" variance). None: 1.5 times the graph's median
+    sigma (scale-free; beyond the paper, which leaves the value open)."""
+    outlier_sigma_thres2: float | None = None
+    """sigma_thres2: sigma^2 below it (and not below sigma_thres1^2) gives `outlier_prior_mid`,
+    above it `outlier_prior_high`. None: 3 times the graph's median sigma."""
+    outlier_prior_low: float = 0.1
+    """Prior outlier probability below sigma_thres1 (paper: 0.1)."""
+    outlier_prior_mid: float = 0.2
+    """Prior outlier probability between the thresholds (paper: 0.2)."""
+    outlier_prior_high: float = 0.3
+    """Prior outlier probability above sigma_thres2 (paper: 0.3)."""
+    outlier_iqr_floor: float = 3.0
+    """Smallest IQR the fence uses, in standard deviations of the tested edge's own component
+    (sqrt of the covariance diagonal), so that a handful of nearly equal alternatives (or a
+    noise-free graph) does not shrink the fence below the noise (beyond the paper)."""
+    outlier_max_degree: int = 16
+    """Paths leave each node only along its `outlier_max_degree` half-edges of lowest prior
+    probability (odometry first among equals), which bounds the enumeration at hubs: at most
+    D^2 partial 3-paths per edge (D this value)."""
+    outlier_iterate: bool = False
+    """Repeat the test with only the kept edges as support until the kept set stops changing
+    (at most `MAX_PASSES` = 10 passes): a removed edge no longer supports others."""
+
+    def __post_init__(self) -> None:
+        validate_outlier_knobs(self)
+
+
+def validate_outlier_knobs(k: OutlierKnobs) -> None:
+    """`InputError` naming the first knob with an impossible value."""
+    if not k.outlier_iqr_k >= 0:
+        raise InputError(f"outlier_iqr_k must be >= 0, got {k.outlier_iqr_k!r}")
+    if k.outlier_max_paths < 1:
+        raise InputError(f"outlier_max_paths must be >= 1, got {k.outlier_max_paths!r}")
+    if not 1 <= k.outlier_max_length <= 5:
+        raise InputError(f"outlier_max_length must be in 1..5, got {k.outlier_max_length!r}")
+    if k.outlier_min_support < 1:
+        raise InputError(f"outlier_min_support must be >= 1, got {k.outlier_min_support!r}")
+    if k.outlier_max_degree < 2:
+        raise InputError(f"outlier_max_degree must be >= 2, got {k.outlier_max_degree!r}")
+    if not k.outlier_iqr_floor >= 0:
+        raise InputError(f"outlier_iqr_floor must be >= 0, got {k.outlier_iqr_floor!r}")
+    for name in ("outlier_sigma_thres1", "outlier_sigma_thres2"):
+        v = getattr(k, name)
+        if v is not None and not v > 0:
+            raise InputError(f"{name} must be > 0, got {v!r}")
+    if (
+        k.outlier_sigma_thres1 is not None
+        and k.outlier_sigma_thres2 is not None
+        and k.outlier_sigma_thres2 < k.outlier_sigma_thres1
+    ):
+        raise InputError("outlier_sigma_thres2 must be >= outlier_sigma_thres1")
+    for name in ("outlier_prior_low", "outlier_prior_mid", "outlier_prior_high"):
+        v = getattr(k, name)
+        if not 0 <= v <= 1:
+            raise InputError(f"{name} must be in [0, 1], got {v!r}")

@@ -3,9 +3,13 @@
 - `gtsam-lm`: Levenberg-Marquardt from the spanning-tree guess (`LMConfig`)
 - `gtsam-gn`: Gauss-Newton (`GaussNewtonConfig`)
 - `gtsam-dogleg`: Powell's Dogleg (`DoglegConfig`)
-- `gtsam-gnc`: GNC around LM, loss TLS (default) or GM (`GncConfig`)
+- `gtsam-gnc`: GNC around LM, loss TLS (default) or GM, odometry known inliers (`GncConfig`)
 - `gtsam-lm-huber`: LM with a Huber kernel, k = 1.345 (`HuberLMConfig`)
 - `gtsam-lm-cauchy`: LM with a Cauchy kernel, k = 2.3849 (`CauchyLMConfig`)
+- `gtsam-lm-dcs`: LM with Dynamic Covariance Scaling, phi = 1 (`DcsLMConfig`)
+
+Every LM-based method takes the `outlier_*` knobs (`--set outlier_removal=true` removes
+outliers by path composition first); every robust one reports `rejected_edges`.
 - `lago`: GTSAM's LAGO with diagonalised noise (`LagoConfig`)
 - `lago+lm`: LM from LAGO's estimate (`LMConfig(initial="lago")`)
 - `fastsync`: GTSAM's FAST-Sync chordal initialiser, isotropic noise (`FastSyncConfig`)
@@ -25,15 +29,19 @@ from typing import Any
 from baselines.fastsync import FastSyncConfig, solve_fastsync
 from baselines.gtsam_gnc import GncConfig, solve_gnc
 from baselines.gtsam_optim import (
-    CauchyLMConfig,
     DoglegConfig,
     GaussNewtonConfig,
-    HuberLMConfig,
     LMConfig,
     solve_dogleg,
     solve_gn,
     solve_lm,
+)
+from baselines.gtsam_robust import (
+    CauchyLMConfig,
+    DcsLMConfig,
+    HuberLMConfig,
     solve_lm_cauchy,
+    solve_lm_dcs,
     solve_lm_huber,
 )
 from baselines.lago import LagoConfig, solve_lago
@@ -59,7 +67,7 @@ register(
     "gtsam-gnc",
     solve_gnc,
     GncConfig,
-    "GTSAM graduated non-convexity around LM (loss TLS or GM), outlier weights in diagnostics",
+    "GTSAM graduated non-convexity around LM (TLS or GM), odometry as known inliers",
 )
 register(
     "gtsam-lm-huber", solve_lm_huber, HuberLMConfig, "GTSAM LM with a Huber kernel on every edge"
@@ -69,6 +77,12 @@ register(
     solve_lm_cauchy,
     CauchyLMConfig,
     "GTSAM LM with a Cauchy kernel on every edge",
+)
+register(
+    "gtsam-lm-dcs",
+    solve_lm_dcs,
+    DcsLMConfig,
+    "GTSAM LM with Dynamic Covariance Scaling (DCS) on every edge",
 )
 register(
     "lago",

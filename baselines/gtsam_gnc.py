@@ -2,11 +2,14 @@
 
 GNC (Yang, Antonante, Tzoumas, Carlone 2020) alternates weighted LM solves with weight updates
 while a control parameter mu makes the surrogate loss gradually non-convex. The problem is built
-as for LM (`gtsam_optim.build_problem`); the anchor prior is always a known inlier, the odometry
-edges optionally (`known_inliers`). An edge is an inlier when its error is below
-chi2(3, inlier_probability) / 2. The final weights (TLS: 1 inlier, 0 outlier) are returned in
-`diagnostics["weights"]` (edges, in edge order), with `outliers` (their indices below
-`outlier_weight`) and `gps_weights`.
+as for LM (`gtsam_optim.build_problem`); the anchor prior is always a known inlier, and by default
+the odometry edges too (`known_inliers="prior+odometry"`, `GncParams.setKnownInliers`): at
+GTSAM's defaults without them GNC rejects 48 genuine edges on manhattan.g2o and takes 9 s. An
+edge is an inlier when its error is below chi2(3, inlier_probability) / 2. The final weights
+(TLS: 1 inlier, 0 outlier) are returned in `diagnostics["weights"]` (edges, in edge order),
+with `outliers` and `rejected_edges` (their indices below `outlier_weight`, the latter a sorted
+list scored by `precision` and `recall` against the labels) and `gps_weights`. With
+`outlier_removal` the path-composition removal (`linslam.outliers`) runs first.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from baselines.gtsam_optim import (
 )
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
+from linslam.outliers import detection_diagnostics, solve_with_removal
 
 
 @dataclass(frozen=True)
@@ -48,8 +52,9 @@ class GncConfig(LMConfig):
     """GNC stops when the weighted cost changes by less than this fraction (default 1e-5)."""
     weights_tol: float = 1e-4
     """TLS: GNC stops when every weight is within this of 0 or 1 (default 1e-4)."""
-    known_inliers: Literal["prior", "prior+odometry"] = "prior"
-    """Factors GNC may not down-weight: the anchor prior, and optionally the odometry edges."""
+    known_inliers: Literal["prior", "prior+odometry"] = "prior+odometry"
+    """Factors GNC may not down-weight: the anchor prior, and (default) the odometry edges
+    (`graph.kinds()`: the labels, else consecutive poses)."""
     outlier_weight: float = 0.5
     """Edges whose final weight is below this are reported as outliers in diagnostics."""
 
@@ -69,6 +74,12 @@ def solve_gnc(
     Gaussian error sum_k w_k e_k at the result, the objective of GNC's last round.
     """
     config = config or GncConfig()
+    return solve_with_removal(graph, config, lambda g: _solve_gnc(g, config, initial, method))
+
+
+def _solve_gnc(
+    graph: PoseGraph, config: GncConfig, initial: FloatArray | Estimate | None, method: str
+) -> Estimate:
     problem = build_problem(graph, config, initial, method)
     base = lm_params(config)
     hooks: list[tuple[int, float]] = []
@@ -112,6 +123,7 @@ def solve_gnc(
         "weights": edge_w,
         "outliers": np.flatnonzero(edge_w < config.outlier_weight),
         "n_outliers": int((edge_w < config.outlier_weight).sum()),
+        **detection_diagnostics(graph, np.flatnonzero(edge_w < config.outlier_weight)),
         "gps_weights": weights[problem.layout.gps],
         "gnc_rounds": rounds,
         "inlier_thresholds": float(np.asarray(optimizer.getInlierCostThresholds())[0])

@@ -1,5 +1,6 @@
-"""GTSAM's nonlinear optimisers on a `PoseGraph`: Levenberg-Marquardt, Gauss-Newton, Dogleg and
-robust kernels (Huber, Cauchy); graduated non-convexity builds on this in `gtsam_gnc`.
+"""GTSAM's nonlinear optimisers on a `PoseGraph`: Levenberg-Marquardt, Gauss-Newton and Dogleg;
+robust kernels (Huber, Cauchy, DCS) build on this in `gtsam_robust`, graduated non-convexity
+in `gtsam_gnc`.
 
 Every solve builds `BetweenFactorPose2` factors with the edge's full information
 (`noiseModel.Gaussian.Information`), a tight isotropic prior on `graph.anchor` at the initial
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -45,10 +47,11 @@ from baselines.gtsam_graph import (
     values_from_poses,
 )
 from linslam.config import to_dict
-from linslam.cost import graph_cost
+from linslam.cost import edge_costs, graph_cost
 from linslam.errors import InputError, SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
+from linslam.outliers import OutlierKnobs, detection_diagnostics, solve_with_removal
 from linslam.spanning import spanning_tree_guess
 from linslam.types import FloatArray
 
@@ -97,8 +100,11 @@ class GaussNewtonConfig(GtsamConfig):
 
 
 @dataclass(frozen=True)
-class LMConfig(GtsamConfig):
-    """Levenberg-Marquardt (`gtsam.LevenbergMarquardtOptimizer`), GTSAM's defaults."""
+class LMConfig(GtsamConfig, OutlierKnobs):
+    """Levenberg-Marquardt (`gtsam.LevenbergMarquardtOptimizer`), GTSAM's defaults.
+
+    The `outlier_*` knobs (`linslam.outliers.OutlierKnobs`, shared with the linear back-end)
+    run outlier removal before the solve; so do the robust variants and GNC, which inherit."""
 
     lambda_initial: float = 1e-5
     """Initial damping lambda (GTSAM default 1e-5)."""
@@ -116,22 +122,6 @@ class DoglegConfig(GtsamConfig):
 
     delta_initial: float = 1.0
     """Initial trust-region radius (GTSAM default 1)."""
-
-
-@dataclass(frozen=True)
-class HuberLMConfig(LMConfig):
-    """LM with a Huber kernel on each edge's whitened residual norm."""
-
-    kernel_k: float = 1.345
-    """Huber threshold on the whitened residual norm (1.345: 95% efficiency on Gaussian data)."""
-
-
-@dataclass(frozen=True)
-class CauchyLMConfig(LMConfig):
-    """LM with a Cauchy kernel on each edge's whitened residual norm."""
-
-    kernel_k: float = 2.3849
-    """Cauchy scale on the whitened residual norm (2.3849: 95% efficiency on Gaussian data)."""
 
 
 # ----- the initial guess ----------------------------------------------------------------------
@@ -327,16 +317,48 @@ def estimate_from(
     )
 
 
+@dataclass(frozen=True)
+class RobustKernel:
+    """A GTSAM m-estimator with its weight w(d) of the whitened residual norm d in numpy."""
+
+    estimator: Any
+    """The `gtsam.noiseModel.mEstimator` instance wrapped around every edge's model."""
+    weight: Callable[[FloatArray], FloatArray]
+    """w(d), vectorised (equal to `estimator.weight(d)`)."""
+    rejected_weight: float
+    """Edges whose final weight is below this are reported in `rejected_edges`."""
+
+
 def solve_nonlinear(
     graph: PoseGraph,
     config: GtsamConfig,
     initial: FloatArray | Estimate | None = None,
     *,
     method: str,
-    robust: Any | None = None,
+    robust: RobustKernel | None = None,
 ) -> Estimate:
-    """LM, GN or Dogleg (chosen by the config's type), optionally with a robust kernel."""
-    problem = build_problem(graph, config, initial, method, robust)
+    """LM, GN or Dogleg (chosen by the config's type), optionally with a robust kernel.
+
+    With a kernel, `diagnostics["weights"]` holds each edge's final weight w(d) and
+    `rejected_edges` those below `robust.rejected_weight` (with `precision`, `recall`). With
+    `config.outlier_removal` (LM configs) the removal runs first (`linslam.outliers`)."""
+    if isinstance(config, OutlierKnobs):
+        return solve_with_removal(
+            graph, config, lambda g: _solve_nonlinear(g, config, initial, method, robust)
+        )
+    return _solve_nonlinear(graph, config, initial, method, robust)
+
+
+def _solve_nonlinear(
+    graph: PoseGraph,
+    config: GtsamConfig,
+    initial: FloatArray | Estimate | None,
+    method: str,
+    robust: RobustKernel | None,
+) -> Estimate:
+    problem = build_problem(
+        graph, config, initial, method, None if robust is None else robust.estimator
+    )
     params, optimizer_type = _optimizer(config)
     history: list[float] = []
     params.iterationHook = lambda _it, _before, after: history.append(float(after))
@@ -355,6 +377,10 @@ def solve_nonlinear(
     except RuntimeError as err:
         poses, iterations, cost = problem.poses0, len(history) - 1, math.nan
         status, message = "failed", f"GTSAM raised: {' '.join(str(err).split())}"
+    if robust is not None:
+        weights = robust.weight(np.sqrt(2.0 * edge_costs(graph, poses)))
+        extra["weights"] = weights
+        extra.update(detection_diagnostics(graph, np.flatnonzero(weights < robust.rejected_weight)))
     out = Outcome(
         poses, time.perf_counter() - t0, iterations, cost, history, status, message, extra
     )
@@ -392,29 +418,3 @@ def solve_dogleg(
 ) -> Estimate:
     """Powell's Dogleg from `initial` or `config.initial`."""
     return solve_nonlinear(graph, config or DoglegConfig(), initial, method=method)
-
-
-def solve_lm_huber(
-    graph: PoseGraph,
-    config: HuberLMConfig | None = None,
-    initial: FloatArray | Estimate | None = None,
-    *,
-    method: str = "gtsam-lm-huber",
-) -> Estimate:
-    """LM with `Robust.Create(mEstimator.Huber(k), Gaussian.Information(I))` on every edge."""
-    config = config or HuberLMConfig()
-    kernel = gtsam.noiseModel.mEstimator.Huber.Create(float(config.kernel_k))
-    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)
-
-
-def solve_lm_cauchy(
-    graph: PoseGraph,
-    config: CauchyLMConfig | None = None,
-    initial: FloatArray | Estimate | None = None,
-    *,
-    method: str = "gtsam-lm-cauchy",
-) -> Estimate:
-    """LM with `Robust.Create(mEstimator.Cauchy(k), Gaussian.Information(I))` on every edge."""
-    config = config or CauchyLMConfig()
-    kernel = gtsam.noiseModel.mEstimator.Cauchy.Create(float(config.kernel_k))
-    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)

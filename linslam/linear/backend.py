@@ -47,6 +47,7 @@ from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, normal_matrix
 from linslam.methods import register
+from linslam.outliers import solve_with_removal
 from linslam.types import ComplexArray, FloatArray
 
 
@@ -148,9 +149,12 @@ def solve_linear(
 ) -> Estimate:
     """Run the linear back-end on `graph`; `extra` adds equations (GPS) on the same unknowns.
 
-    `method` is the name recorded in the `Estimate`.
+    `method` is the name recorded in the `Estimate`. With `config.outlier_removal` the edges
+    `linslam.outliers` rejects are removed first (`diagnostics["rejected_edges"]`).
     """
-    return finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+    return solve_with_removal(
+        graph, config, lambda g: finish_linear(g, config, solve_virtual(g, config, extra), method)
+    )
 
 
 def finish_linear(

@@ -10,6 +10,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
+from linslam.outliers.knobs import OutlierKnobs
+
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
 ScaleTerms = Literal["J1+J2", "J1", "J2"]
@@ -19,8 +21,10 @@ SolverName = Literal["auto", "cholmod", "scipy"]
 
 
 @dataclass(frozen=True)
-class LinearConfig:
-    """Configuration of the linear virtual-coordinate back-end (defaults: the paper's method)."""
+class LinearConfig(OutlierKnobs):
+    """Configuration of the linear virtual-coordinate back-end (defaults: the paper's method).
+
+    The `outlier_*` knobs (`linslam.outliers.OutlierKnobs`) run outlier removal first."""
 
     axis_length: float = 1.0
     """L, the distance of the virtual points i_x, i_y from node i along its local axes
@@ -77,6 +81,7 @@ class LinearConfig:
     None means the graph's anchor (its first FIXed pose, else pose 0)."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.axis_length > 0:
             raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
         if not self.eps_thres >= 0:

@@ -40,11 +40,11 @@ from scipy.sparse.csgraph import connected_components
 from linslam import se2
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
-from linslam.linear.variance import covariances
 from linslam.outliers.knobs import OutlierKnobs
 from linslam.outliers.paths import (
     Alternatives,
     alternatives,
+    covariances,
     measurement_covariance,
     odometry_mask,
     sym6,

@@ -8,17 +8,14 @@ import numpy as np
 import pytest
 
 from baselines.gtsam_optim import (
-    CauchyLMConfig,
     DoglegConfig,
     GaussNewtonConfig,
-    HuberLMConfig,
     LMConfig,
     solve_dogleg,
     solve_gn,
     solve_lm,
-    solve_lm_cauchy,
-    solve_lm_huber,
 )
+from baselines.gtsam_robust import CauchyLMConfig, HuberLMConfig, solve_lm_cauchy, solve_lm_huber
 from linslam import se2
 from linslam.cost import edge_residuals, graph_cost
 from linslam.errors import SolverError

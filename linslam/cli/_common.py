@@ -90,7 +90,7 @@ def estimate_summary(graph: PoseGraph, est: Estimate, cost: float) -> dict[str, 
     """The JSON object of `solve --json` (DESIGN.md's contract)."""
     scalar_diag = {
         k: v for k, v in est.diagnostics.items()
-        if isinstance(v, (int, float, str, bool)) or v is None
+        if isinstance(v, (int, float, str, bool)) or v is None or k == "rejected_edges"
     }
     return {
         "method": est.method,

@@ -182,8 +182,11 @@ def join(left: IntArray, right: IntArray) -> tuple[IntArray, IntArray]:
 
 
 def best_per_query(query: IntArray, cost: FloatArray, loops: IntArray, limit: int) -> IntArray:
-    """Positions of the (at most) `limit` lowest-cost candidates of each query, by query."""
-    order = np.lexsort((loops, cost, query))
+    """Positions of the (at most) `limit` lowest-cost candidates of each query, by query.
+
+    Costs are compared rounded to 1e-9 so that equal sums reached in different orders tie
+    (0.1 + 0.2 + 0.3 != 0.2 + 0.2 + 0.2 in floating point) and the tie-break decides."""
+    order = np.lexsort((loops, np.round(cost, 9), query))
     q = query[order]
     first = np.searchsorted(q, q, "left")
     return order[np.arange(len(q)) - first < limit]

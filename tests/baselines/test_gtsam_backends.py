@@ -33,6 +33,7 @@ NAMES = [
     "gtsam-gnc",
     "gtsam-lm-huber",
     "gtsam-lm-cauchy",
+    "gtsam-lm-dcs",
     "lago",
     "lago+lm",
     "fastsync",
@@ -71,6 +72,7 @@ def test_every_method_is_registered_with_a_documented_frozen_config():
     assert get_method("lago+lm").default_config().initial == "lago"
     assert get_method("linear+lm").default_config().initial == "linear"
     assert get_method("gtsam-gnc").default_config().loss == "TLS"
+    assert get_method("gtsam-gnc").default_config().known_inliers == "prior+odometry"
 
 
 def _assert_fields_documented(cls: type) -> None:

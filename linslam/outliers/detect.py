@@ -45,6 +45,7 @@ from linslam.outliers.paths import (
     Alternatives,
     alternatives,
     covariances,
+    group_rank,
     measurement_covariance,
     odometry_mask,
     sym6,
@@ -112,7 +113,7 @@ def iqr_fences(graph: PoseGraph, alt: Alternatives, k: float, floor: float) -> F
     kmax = max(int(count.max(initial=0)), 1)
     order = np.argsort(alt.edge, kind="stable")
     e = alt.edge[order]
-    slot = np.arange(len(e)) - np.searchsorted(e, e, "left")
+    slot = group_rank(e)
     vals = np.full((m, kmax, 3), np.nan)
     T = alt.transform[order]
     direct = graph.measurement

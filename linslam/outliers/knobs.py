@@ -36,13 +36,18 @@ class OutlierKnobs:
     outlier_max_paths: int = 4
     """At most this many alternatives of each length (parallel edge, 2 and 3 edges) per edge,
     those with the lowest summed prior outlier probability."""
-    outlier_max_length: int = 3
+    outlier_max_length: int = 4
     """Longest path composed, in edges: 3 is the paper's (parallel edges, 2- and 3-edge
-    paths); 4 and 5 (beyond the paper) verify loop closures whose neighbourhood has no
-    3-edge cycle through them."""
+    paths); 4 and 5 are beyond the paper. On the generator's Manhattan graphs 45 % of the
+    genuine loop closures lie on no cycle of at most 3 edges, 18 % on none of at most 4 and
+    4 % on none of at most 5, so longer paths verify more of them (random outliers, drop:
+    precision 0.08 at 3, 0.13-0.27 at 4, 0.24-0.45 at 5); 4 is the default because 5 costs
+    about twice as much on city10000."""
     outlier_min_support: int = 1
     """Fewest alternative transforms for the IQR test to decide an edge; with fewer the edge
-    follows `outlier_unsupported`."""
+    follows `outlier_unsupported`. 1: a single path already separates a gross outlier from
+    noise once the fence is floored at the propagated noise (`outlier_iqr_floor`); 2 drops
+    more genuine closures unverified (measured: lower precision at lengths 4 and 5)."""
     outlier_sigma_thres1: float | None = None
     """sigma_thres1 of the paper's prior: an edge with sigma^2 < sigma_thres1^2 has outlier
     probability `outlier_prior_low` (sigma^2 is the mean of the diagonal of the edge's
@@ -58,16 +63,21 @@ class OutlierKnobs:
     outlier_prior_high: float = 0.3
     """Prior outlier probability above sigma_thres2 (paper: 0.3)."""
     outlier_iqr_floor: float = 3.0
-    """Smallest IQR the fence uses, in standard deviations of the tested edge's own component
-    (sqrt of the covariance diagonal), so that a handful of nearly equal alternatives (or a
-    noise-free graph) does not shrink the fence below the noise (beyond the paper)."""
+    """Smallest IQR the fence uses, in standard deviations of (direct - alternative) per
+    component: sqrt of the direct edge's variance plus the median over its alternatives of
+    their first-order propagated variance (beyond the paper). With k = 1.5 a lone
+    alternative gives a fence of +-4.5 such sigma, so noise alone (or rounding on a
+    noise-free graph) does not flag edges, while the longer paths' larger spread is allowed."""
     outlier_max_degree: int = 16
     """Paths leave each node only along its `outlier_max_degree` half-edges of lowest prior
     probability (odometry first among equals), which bounds the enumeration at hubs: at most
     D^2 partial 3-paths per edge (D this value)."""
-    outlier_iterate: bool = False
+    outlier_iterate: bool = True
     """Repeat the test with only the kept edges as support until the kept set stops changing
-    (at most `MAX_PASSES` = 10 passes): a removed edge no longer supports others."""
+    (at most `MAX_PASSES` = 10 passes): a removed edge no longer supports others. Default on:
+    in the measurement a genuine edge whose few paths ran through a false closure was flagged
+    in the first pass and cleared in the second (random, drop, length 4: precision 0.26 ->
+    0.27, recall 0.94 -> 1.00); usually 2 passes."""
 
     def __post_init__(self) -> None:
         validate_outlier_knobs(self)

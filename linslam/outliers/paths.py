@@ -174,11 +174,24 @@ def join(left: IntArray, right: IntArray) -> tuple[IntArray, IntArray]:
     """(li, ri): every pair of positions with left[li] == right[ri] (a vectorised equi-join)."""
     order = np.argsort(right, kind="stable")
     ordered = right[order]
-    lo = np.searchsorted(ordered, left, "left")
-    count = np.searchsorted(ordered, left, "right") - lo
-    li = np.repeat(np.arange(len(left)), count)
-    offset = np.arange(len(li)) - np.repeat(np.cumsum(count) - count, count)
-    return li, order[lo[li] + offset]
+    keys, first, count = np.unique(ordered, return_index=True, return_counts=True)
+    slot = np.minimum(np.searchsorted(keys, left), max(len(keys) - 1, 0))
+    hit = keys[slot] == left if len(keys) else np.zeros(len(left), dtype=bool)
+    li = np.flatnonzero(hit)
+    lo, cnt = first[slot[li]], count[slot[li]]
+    li = np.repeat(li, cnt)
+    offset = np.arange(len(li)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    return li, order[np.repeat(lo, cnt) + offset]
+
+
+def group_rank(sorted_keys: IntArray) -> IntArray:
+    """Position of each entry within its run of equal keys (the keys sorted)."""
+    n = len(sorted_keys)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    sizes = np.diff(np.r_[starts, n])
+    return np.arange(n) - np.repeat(starts, sizes)
 
 
 def best_per_query(query: IntArray, cost: FloatArray, loops: IntArray, limit: int) -> IntArray:
@@ -187,9 +200,7 @@ def best_per_query(query: IntArray, cost: FloatArray, loops: IntArray, limit: in
     Costs are compared rounded to 1e-9 so that equal sums reached in different orders tie
     (0.1 + 0.2 + 0.3 != 0.2 + 0.2 + 0.2 in floating point) and the tie-break decides."""
     order = np.lexsort((loops, np.round(cost, 9), query))
-    q = query[order]
-    first = np.searchsorted(q, q, "left")
-    return order[np.arange(len(q)) - first < limit]
+    return order[group_rank(query[order]) < limit]
 
 
 @dataclass(frozen=True)
@@ -233,26 +244,68 @@ def _parallel(
     return Alternatives(q, np.ones(len(q), np.int64), transform, prior[other], cov, path)
 
 
-def _frontier(
-    adj: Adjacency, start: IntArray, other: IntArray, depth: int
-) -> list[tuple[IntArray, list[IntArray], list[IntArray]]]:
-    """Simple partial paths out of start[q] for every edge q, by depth 1..`depth`:
-    (q, hops, nodes) with every node after the start distinct and neither start[q] nor
-    other[q]."""
-    out = []
-    q = np.arange(len(start))
-    hops: list[IntArray] = []
-    nodes: list[IntArray] = [start]
-    for _ in range(depth):
-        fq, h = expand_rows(adj.indptr, nodes[-1])
-        d = adj.dst[h]
-        q, hops, nodes = q[fq], [x[fq] for x in hops] + [h], [x[fq] for x in nodes] + [d]
-        ok = (d != start[q]) & (d != other[q])
-        for prev in nodes[1:-1]:
-            ok &= d != prev
-        q, hops, nodes = q[ok], [x[ok] for x in hops], [x[ok] for x in nodes]
-        out.append((q, hops, nodes))
-    return out
+@dataclass(frozen=True)
+class Level:
+    """Simple partial paths of one depth out of every node, grouped by their start node."""
+
+    indptr: IntArray
+    """(n + 1,): the paths out of node u are indptr[u]:indptr[u + 1]."""
+    node: IntArray
+    """Last node of each path."""
+    hop: IntArray
+    """Half-edge of the last hop."""
+    parent: IntArray
+    """Index of the path one hop shorter in the previous level (-1 at depth 1)."""
+    cost: FloatArray
+    """Summed prior outlier probability of the path's edges."""
+    loops: IntArray
+    """Number of non-odometry edges on the path."""
+
+
+def node_frontier(adj: Adjacency, n: int, depth: int) -> list[Level]:
+    """Levels 1..`depth` of simple partial paths out of every node (built once per node, not
+    per edge; each path's nodes after the start are distinct and differ from the start)."""
+    levels: list[Level] = []
+    start, h = expand_rows(adj.indptr, np.arange(n))
+    parent = np.full(len(h), -1, dtype=np.int64)
+    cost, loops = adj.prior[h], adj.loop[h]
+    for d in range(depth):
+        if d > 0:
+            prev = levels[-1]
+            parent, h = expand_rows(adj.indptr, prev.node)
+            start = start[parent]
+            node = adj.dst[h]
+            ok = node != start
+            back = parent
+            for older in reversed(levels[:-1]):  # the nodes before the previous one
+                back = prev.parent[back]
+                ok &= node != older.node[back]
+                prev = older
+            parent, h, start = parent[ok], h[ok], start[ok]
+            cost = levels[-1].cost[parent] + adj.prior[h]
+            loops = levels[-1].loops[parent] + adj.loop[h]
+        node = adj.dst[h]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(start, minlength=n))])
+        levels.append(Level(indptr.astype(np.int64), node, h, parent, cost, loops))
+    return levels
+
+
+def path_hops(levels: list[Level], depth: int, index: IntArray) -> list[IntArray]:
+    """The half-edges, from the start, of the depth-`depth` paths `index`."""
+    hops = []
+    for d in range(depth - 1, -1, -1):
+        hops.append(levels[d].hop[index])
+        index = levels[d].parent[index]
+    return hops[::-1]
+
+
+def path_nodes(levels: list[Level], depth: int, index: IntArray) -> list[IntArray]:
+    """The nodes after the start of the depth-`depth` paths `index`, in order."""
+    nodes = []
+    for d in range(depth - 1, -1, -1):
+        nodes.append(levels[d].node[index])
+        index = levels[d].parent[index]
+    return nodes[::-1]
 
 
 def _empty() -> Alternatives:
@@ -281,19 +334,33 @@ def alternatives(
     n = graph.n_poses
     adj = build_adjacency(graph, support, prior, max_degree)
     parts = [_parallel(graph, support, prior, max_paths)]
-    left = _frontier(adj, graph.i, graph.j, (max_length + 1) // 2)
-    right = _frontier(adj, graph.j, graph.i, max_length // 2)
+    levels = node_frontier(adj, n, (max_length + 1) // 2)
     for length in range(2, max_length + 1):
-        lq, lhops, lnodes = left[(length + 1) // 2 - 1]
-        rq, rhops, rnodes = right[length // 2 - 1]
-        li, ri = join(lq * n + lnodes[-1], rq * n + rnodes[-1])
-        ok = np.ones(len(li), dtype=bool)
-        for a in lnodes[1:-1]:
-            for b in rnodes[1:-1]:
-                ok &= a[li] != b[ri]
-        li, ri = li[ok], ri[ok]
+        dl, dr = (length + 1) // 2, length // 2
+        L, R = levels[dl - 1], levels[dr - 1]
+        lq, lf = expand_rows(L.indptr, graph.i)  # partial paths out of i ...
+        ok = L.node[lf] != graph.j[lq]  # ... not ending at j
+        lq, lf = lq[ok], lf[ok]
+        rq, rf = expand_rows(R.indptr, graph.j)
+        ok = R.node[rf] != graph.i[rq]
+        rq, rf = rq[ok], rf[ok]
+        li, ri = join(lq * n + L.node[lf], rq * n + R.node[rf])
+        q, lf, rf = lq[li], lf[li], rf[ri]
+        # simple paths only: no intermediate node is i, j, or on both halves
+        lnodes = path_nodes(levels, dl, lf)[:-1]
+        rnodes = path_nodes(levels, dr, rf)[:-1]
+        ok = np.ones(len(q), dtype=bool)
+        for a in lnodes:
+            ok &= a != graph.j[q]
+            for b in rnodes:
+                ok &= a != b
+        for b in rnodes:
+            ok &= b != graph.i[q]
+        q, lf, rf = q[ok], lf[ok], rf[ok]
+        sel = best_per_query(q, L.cost[lf] + R.cost[rf], L.loops[lf] + R.loops[rf], max_paths)
+        q, lf, rf = q[sel], lf[sel], rf[sel]
         parts.append(
-            _select(adj, lq[li], [h[li] for h in lhops], [h[ri] for h in rhops], max_paths)
+            _compose(adj, q, path_hops(levels, dl, lf), path_hops(levels, dr, rf))
         )
     return Alternatives(
         np.concatenate([p.edge for p in parts]),
@@ -305,16 +372,13 @@ def alternatives(
     )
 
 
-def _select(
-    adj: Adjacency, q: IntArray, left: list[IntArray], right: list[IntArray], max_paths: int
+def _compose(
+    adj: Adjacency, q: IntArray, left: list[IntArray], right: list[IntArray]
 ) -> Alternatives:
-    """Keep the best `max_paths` paths of each query and compose them: the hops out of i
-    forward, then the hops out of j composed and inverted."""
+    """Compose the selected paths: the hops out of i forward, then the hops out of j composed
+    and inverted."""
     hops = left + right
     cost = sum((adj.prior[h] for h in hops), np.zeros(len(q)))
-    loops = sum((adj.loop[h] for h in hops), np.zeros(len(q), np.int64))
-    sel = best_per_query(q, cost, loops, max_paths)
-    q, left, right = q[sel], [h[sel] for h in left], [h[sel] for h in right]
     T_i, C_i = _chain(adj, left)
     T_j, C_j = _chain(adj, right)
     T = se2.compose(T_i, se2.inverse(T_j))
@@ -322,7 +386,7 @@ def _select(
     path = np.full((len(q), MAX_LENGTH), -1, dtype=np.int64)
     for k, h in enumerate(left + right[::-1]):
         path[:, k] = adj.edge[h]
-    return Alternatives(q, np.full(len(q), len(hops), np.int64), T, cost[sel], C, path)
+    return Alternatives(q, np.full(len(q), len(hops), np.int64), T, cost, C, path)
 
 
 def _chain(adj: Adjacency, hops: list[IntArray]) -> tuple[FloatArray, FloatArray]:

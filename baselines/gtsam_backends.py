@@ -6,7 +6,7 @@
 - `gtsam-gnc`: GNC around LM, loss TLS (default) or GM, odometry known inliers (`GncConfig`)
 - `gtsam-lm-huber`: LM with a Huber kernel, k = 1.345 (`HuberLMConfig`)
 - `gtsam-lm-cauchy`: LM with a Cauchy kernel, k = 2.3849 (`CauchyLMConfig`)
-- `gtsam-lm-dcs`: LM with Dynamic Covariance Scaling, phi = 1 (`DcsLMConfig`)
+- `gtsam-lm-dcs`: LM with Dynamic Covariance Scaling, phi = 10 (`DcsLMConfig`)
 
 Every LM-based method takes the `outlier_*` knobs (`--set outlier_removal=true` removes
 outliers by path composition first); every robust one reports `rejected_edges`.

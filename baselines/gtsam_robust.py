@@ -7,7 +7,7 @@ and reported in `diagnostics["weights"]`; the edges with w < `rejected_weight` a
 `rejected_edges` (with `precision` and `recall` against the labels), so every robust method's
 detection is scored the same way. The default threshold 0.1 means an edge keeps less than a
 tenth of its least-squares weight: Huber (k = 1.345) at d > 13.45, Cauchy (k = 2.3849) at
-d > 7.15, DCS (phi = 1) at d^2 > 5.32 (DCS scales the information by s^2,
+d > 7.15, DCS (phi = 10) at d^2 > 53.2 (DCS scales the information by s^2,
 s = min(1, 2 phi / (phi + d^2)), Agarwal et al. 2013).
 """
 
@@ -58,9 +58,12 @@ class CauchyLMConfig(RobustLMConfig):
 class DcsLMConfig(RobustLMConfig):
     """LM with Dynamic Covariance Scaling (`mEstimator.DCS`, Agarwal et al. 2013)."""
 
-    kernel_k: float = 1.0
+    kernel_k: float = 10.0
     """phi of DCS: an edge with squared whitened residual d^2 > phi has its information scaled
-    by (2 phi / (phi + d^2))^2 (1: the value Agarwal et al. recommend)."""
+    by (2 phi / (phi + d^2))^2. 10, not Agarwal et al.'s 1: from the spanning-tree guess
+    phi = 1 flattens nearly every residual and LM stops after one step (cost 3935 on a
+    32-edge test graph whose optimum is 5.2; ATE 11-13 m on the 3500-pose acceptance graphs,
+    against 0.68 m with phi = 10 or 100)."""
 
 
 def huber_weight(d: FloatArray, k: float) -> FloatArray:

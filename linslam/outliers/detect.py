@@ -19,11 +19,23 @@ of support. The removal never disconnects the graph: removed edges that join two
 the kept graph are put back (`n_restored`). With `outlier_iterate` the test is repeated with
 only the kept edges as support until the kept set stops changing (at most `MAX_PASSES`).
 
-Defaults, measured (manhattan generator default size, 3500 poses, 5 % and 10 % false loop
-closures of each Vertigo policy, seeds 0-4; `/tmp` script in the issue report): see the report
-for the full table. `outlier_unsupported="drop"` because false closures between unrelated
-places have no short path beside them; `min_support=1` and `iqr_floor=3` because a single
-alternative already separates gross outliers from noise with a floor of 3 sigma.
+Defaults, measured on the manhattan generator at its default size (3500 poses, about 2500
+loop closures), 5 % and 10 % false loop closures of each Vertigo policy, seeds 0-4, 40 graphs
+(precision / recall of the removal, pooled):
+
+    policy        default (length 4, drop, iterate)   length 5   length 4, keep
+    random        0.27 / 1.00                         0.45 / 1.00   0.92 / 0.01
+    local         0.27 / 1.00                         0.45 / 0.99   0.96 / 0.12
+    group         0.10 / 0.31                         0.17 / 0.28   0.36 / 0.06
+    local-group   0.11 / 0.34                         0.17 / 0.29   0.36 / 0.10
+
+Precision is bounded by support, not by the fences: a random false closure lies on no short
+cycle, and neither do the genuine closures without a cycle of at most `outlier_max_length`
+edges (18 % of them at 4, 4 % at 5), so "drop" removes both and "keep" neither. Verified
+edges are decided well: with the propagated-noise floor almost no supported genuine edge is
+flagged. Group outliers (a + k, b + k) with one shared false transform support each other
+through the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them; that
+is a limit of the method, not of its knobs.
 """
 
 from __future__ import annotations

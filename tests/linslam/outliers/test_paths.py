@@ -39,25 +39,26 @@ def small_graph(seed: int = 0, n: int = 12, extra: int = 22):
 def brute_force_paths(graph, e: int, max_length: int) -> list[tuple[tuple[int, ...], np.ndarray]]:
     """Every simple path from i to j of 1..max_length edges avoiding edge e (DFS)."""
     i, j = int(graph.i[e]), int(graph.j[e])
+    out_of: dict[int, list[tuple[int, int, np.ndarray]]] = {}
+    for f in range(graph.n_edges):
+        if f == e:
+            continue
+        a, b, z = int(graph.i[f]), int(graph.j[f]), graph.measurement[f]
+        out_of.setdefault(a, []).append((f, b, z))
+        out_of.setdefault(b, []).append((f, a, se2.inverse(z)))
     out = []
 
     def dfs(node: int, visited: list[int], edges: list[int], T: np.ndarray) -> None:
         if len(edges) == max_length:
             return
-        for f in range(graph.n_edges):
-            if f == e or f in edges:
+        for f, b, z in out_of.get(node, []):
+            if f in edges or b in visited:
                 continue
-            for a, b, z in (
-                (graph.i[f], graph.j[f], graph.measurement[f]),
-                (graph.j[f], graph.i[f], se2.inverse(graph.measurement[f])),
-            ):
-                if a != node or b in visited:
-                    continue
-                T_next = se2.compose(T, z)
-                if b == j:
-                    out.append((tuple(edges + [f]), T_next))
-                elif b != i:
-                    dfs(int(b), visited + [int(b)], edges + [f], T_next)
+            T_next = se2.compose(T, z)
+            if b == j:
+                out.append((tuple(edges + [f]), T_next))
+            elif b != i:
+                dfs(b, visited + [b], edges + [f], T_next)
 
     dfs(i, [i], [], np.zeros(3))
     return out

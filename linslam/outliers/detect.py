@@ -56,10 +56,12 @@ from linslam.outliers.knobs import OutlierKnobs
 from linslam.outliers.paths import (
     Alternatives,
     alternatives,
+    concatenate,
     covariances,
     group_rank,
     measurement_covariance,
     odometry_mask,
+    subset,
     sym6,
 )
 from linslam.types import BoolArray, FloatArray, IntArray
@@ -239,6 +241,36 @@ def _restore_bridges(graph: PoseGraph, kept: BoolArray) -> tuple[BoolArray, int]
         restored += int(bridge.sum())
 
 
+def _alternatives(
+    graph: PoseGraph,
+    support: BoolArray,
+    previous: BoolArray,
+    alt: Alternatives | None,
+    prior: FloatArray,
+    knobs: OutlierKnobs,
+) -> Alternatives:
+    """The alternatives on `support`; when it only lost edges since the previous pass, only the
+    edges whose selected paths used a lost edge are enumerated again (the others keep their
+    best paths: losing candidates they did not select cannot change their selection). That
+    fails only where a lost edge lets another half-edge into a capped row (a node of degree
+    above `outlier_max_degree`), so then everything is enumerated again."""
+    args = (prior, knobs.outlier_max_paths, knobs.outlier_max_degree, knobs.outlier_max_length)
+    if alt is None or np.any(support & ~previous):
+        return alternatives(graph, support, *args)
+    lost = previous & ~support
+    degree = np.bincount(
+        np.r_[graph.i[previous], graph.j[previous]], minlength=graph.n_poses
+    )
+    ends = np.r_[graph.i[lost], graph.j[lost]]
+    if np.any(degree[ends] > knobs.outlier_max_degree):
+        return alternatives(graph, support, *args)
+    used = alt.path >= 0
+    hit = (used & lost[np.where(used, alt.path, 0)]).any(axis=1)
+    affected = np.unique(alt.edge[hit])
+    fresh = alternatives(graph, support, *args, query=affected)
+    return concatenate([subset(alt, ~np.isin(alt.edge, affected)), fresh])
+
+
 def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> OutlierResult:
     """Run the removal on `graph` (module docstring); `knobs` defaults to `OutlierKnobs()`."""
     knobs = knobs or OutlierKnobs()
@@ -248,16 +280,11 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
     odometry = odometry_mask(graph)
     support = np.ones(m, dtype=bool)
     passes = 0
+    alt: Alternatives | None = None
+    previous = support
     while True:
         passes += 1
-        alt = alternatives(
-            graph,
-            support,
-            prior,
-            knobs.outlier_max_paths,
-            knobs.outlier_max_degree,
-            knobs.outlier_max_length,
-        )
+        alt = _alternatives(graph, support, previous, alt, prior, knobs)
         fences = iqr_fences(graph, alt, knobs.outlier_iqr_k, knobs.outlier_iqr_floor)
         unsupported = fences.support < knobs.outlier_min_support
         with np.errstate(invalid="ignore"):
@@ -268,7 +295,7 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
         kept = ~rejected
         if not knobs.outlier_iterate or passes >= MAX_PASSES or np.array_equal(kept, support):
             break
-        support = kept
+        previous, support = support, kept
     kept, restored = _restore_bridges(graph, kept)
     removed = np.flatnonzero(~kept)
     precision, recall = detection_scores(graph, removed)

@@ -30,7 +30,7 @@ class OutlierKnobs:
     transforms: "keep" it (it cannot be verified) or "drop" it. Odometry edges (consecutive
     poses, |i - j| = 1) are never dropped for lack of support. "drop" is the default because a
     false loop closure between unrelated places has no short path beside it (on the measured
-    graphs "keep" leaves recall of random outliers at 0)."""
+    graphs "keep" leaves recall of random outliers at 0.01)."""
     outlier_iqr_k: float = 1.5
     """k of the IQR fence [Q1 - k IQR, Q3 + k IQR] per component (Tukey's 1.5)."""
     outlier_max_paths: int = 4

@@ -222,14 +222,14 @@ class Alternatives:
 
 
 def _parallel(
-    graph: PoseGraph, support: BoolArray, prior: FloatArray, max_paths: int
+    graph: PoseGraph, support: BoolArray, prior: FloatArray, max_paths: int, query: IntArray
 ) -> Alternatives:
     n = graph.n_poses
     lo_node, hi_node = np.minimum(graph.i, graph.j), np.maximum(graph.i, graph.j)
     key = lo_node * n + hi_node
     s = np.flatnonzero(support)
-    q, r = join(key, key[s])
-    other = s[r]
+    q, r = join(key[query], key[s])
+    q, other = query[q], s[r]
     q, other = q[other != q], other[other != q]
     loops = (~odometry_mask(graph)[other]).astype(np.int64)
     sel = best_per_query(q, prior[other], loops, max_paths)
@@ -322,27 +322,30 @@ def alternatives(
     max_paths: int,
     max_degree: int,
     max_length: int = 3,
+    query: IntArray | None = None,
 ) -> Alternatives:
     """Parallel edges and simple paths of 2..`max_length` edges between the endpoints of every
-    edge of `graph`, composed only from the edges in `support` (the tested edge never supports
-    itself). A path of L edges is the join of a partial path of ceil(L/2) edges out of i with
-    one of floor(L/2) edges out of j at their last node."""
+    edge of `graph` (or of the edges `query`), composed only from the edges in `support` (the
+    tested edge never supports itself). A path of L edges is the join of a partial path of
+    ceil(L/2) edges out of i with one of floor(L/2) edges out of j at their last node."""
     if graph.n_edges == 0:
         return _empty()
     if not 1 <= max_length <= MAX_LENGTH:
         raise ValueError(f"max_length must be in 1..{MAX_LENGTH}, got {max_length}")
     n = graph.n_poses
     adj = build_adjacency(graph, support, prior, max_degree)
-    parts = [_parallel(graph, support, prior, max_paths)]
+    query = np.arange(graph.n_edges) if query is None else np.asarray(query, dtype=np.int64)
+    qi, qj = graph.i[query], graph.j[query]
+    parts = [_parallel(graph, support, prior, max_paths, query)]
     levels = node_frontier(adj, n, (max_length + 1) // 2)
     for length in range(2, max_length + 1):
         dl, dr = (length + 1) // 2, length // 2
         L, R = levels[dl - 1], levels[dr - 1]
-        lq, lf = expand_rows(L.indptr, graph.i)  # partial paths out of i ...
-        ok = L.node[lf] != graph.j[lq]  # ... not ending at j
+        lq, lf = expand_rows(L.indptr, qi)  # partial paths out of i ...
+        ok = L.node[lf] != qj[lq]  # ... not ending at j
         lq, lf = lq[ok], lf[ok]
-        rq, rf = expand_rows(R.indptr, graph.j)
-        ok = R.node[rf] != graph.i[rq]
+        rq, rf = expand_rows(R.indptr, qj)
+        ok = R.node[rf] != qi[rq]
         rq, rf = rq[ok], rf[ok]
         li, ri = join(lq * n + L.node[lf], rq * n + R.node[rf])
         q, lf, rf = lq[li], lf[li], rf[ri]
@@ -351,17 +354,22 @@ def alternatives(
         rnodes = path_nodes(levels, dr, rf)[:-1]
         ok = np.ones(len(q), dtype=bool)
         for a in lnodes:
-            ok &= a != graph.j[q]
+            ok &= a != qj[q]
             for b in rnodes:
                 ok &= a != b
         for b in rnodes:
-            ok &= b != graph.i[q]
+            ok &= b != qi[q]
         q, lf, rf = q[ok], lf[ok], rf[ok]
         sel = best_per_query(q, L.cost[lf] + R.cost[rf], L.loops[lf] + R.loops[rf], max_paths)
         q, lf, rf = q[sel], lf[sel], rf[sel]
         parts.append(
-            _compose(adj, q, path_hops(levels, dl, lf), path_hops(levels, dr, rf))
+            _compose(adj, query[q], path_hops(levels, dl, lf), path_hops(levels, dr, rf))
         )
+    return concatenate(parts)
+
+
+def concatenate(parts: list[Alternatives]) -> Alternatives:
+    """The rows of several `Alternatives` in one."""
     return Alternatives(
         np.concatenate([p.edge for p in parts]),
         np.concatenate([p.length for p in parts]),
@@ -369,6 +377,14 @@ def alternatives(
         np.concatenate([p.prior_sum for p in parts]),
         np.concatenate([p.cov for p in parts], axis=1),
         np.concatenate([p.path for p in parts]),
+    )
+
+
+def subset(alt: Alternatives, rows: BoolArray) -> Alternatives:
+    """The selected rows of `alt`."""
+    return Alternatives(
+        alt.edge[rows], alt.length[rows], alt.transform[rows], alt.prior_sum[rows],
+        alt.cov[:, rows], alt.path[rows],
     )
 
 

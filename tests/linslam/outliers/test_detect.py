@@ -175,3 +175,25 @@ def test_linear_solve_on_the_kept_edges():
     np.testing.assert_allclose(est.poses, clean.poses, atol=1e-9)
     ate = trajectory_error(est.poses, graph.truth).ate_rmse
     assert ate < 0.2 * trajectory_error(plain.poses, graph.truth).ate_rmse
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_incremental_pass_equals_a_full_enumeration(seed):
+    from linslam.outliers.detect import _alternatives
+    from linslam.outliers.paths import alternatives
+
+    rng = np.random.default_rng(seed)
+    graph = consecutive_closures(70, seed, spans=(1, 2, 3, 5))
+    prior = rng.choice([0.1, 0.2, 0.3], graph.n_edges)
+    knobs = OutlierKnobs(outlier_max_paths=2, outlier_max_length=4)
+    full = np.ones(graph.n_edges, dtype=bool)
+    first = alternatives(graph, full, prior, 2, 16, 4)
+    support = full.copy()
+    support[rng.choice(graph.n_edges, 25, replace=False)] = False
+    fast = _alternatives(graph, support, full, first, prior, knobs)
+    ref = alternatives(graph, support, prior, 2, 16, 4)
+
+    def rows(a):
+        return sorted(zip(a.edge.tolist(), map(tuple, a.path.tolist()), strict=True))
+
+    assert rows(fast) == rows(ref)

@@ -45,9 +45,16 @@ from linslam.linear.equations import (
 from linslam.linear.refine import gauss_newton_step, refine_positions_linear
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
-from linslam.linear.sparse_solve import Factorization, Solver, factorize, normal_matrix
+from linslam.linear.sparse_solve import (
+    Factorization,
+    Solver,
+    factorize,
+    normal_matrix,
+    resolve_solver,
+)
+from linslam.linear.structure import BlockPattern, Ordering, block_pattern
 from linslam.methods import register
-from linslam.types import ComplexArray, FloatArray
+from linslam.types import ComplexArray, FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -72,36 +79,96 @@ def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
     return a
 
 
+def edge_blocks(system: EquationSystem, i: IntArray, j: IntArray) -> ComplexArray | None:
+    """Per-edge Hermitian blocks J^H W J (m, 4, 4) over (p_ix, p_iy, p_jx, p_jy) of the first
+    2m rows of `system` when they are the edge equations of (i, j) as `build_edge_equations`
+    lays them out, else None."""
+    m = len(i)
+    A = system.matrix
+    if A.shape[0] < 2 * m or not np.array_equal(A.indptr[: 2 * m + 1], np.arange(2 * m + 1) * 3):
+        return None
+    cols = np.empty((m, 2, 3), dtype=np.int64)
+    cols[:, :, 0], cols[:, :, 1] = (2 * i)[:, None], (2 * i + 1)[:, None]
+    cols[:, 0, 2], cols[:, 1, 2] = 2 * j, 2 * j + 1
+    if not np.array_equal(A.indices[: 6 * m], cols.reshape(-1)):
+        return None
+    data = A.data[: 6 * m].reshape(m, 2, 3)
+    J = np.zeros((m, 2, 4), dtype=np.complex128)
+    J[:, 0, :3] = data[:, 0]
+    J[:, 1, :2], J[:, 1, 3] = data[:, 1, :2], data[:, 1, 2]
+    WJ = system.weight[: 2 * m].reshape(m, 2, 1) * J
+    return np.asarray(np.swapaxes(J.conj(), 1, 2) @ WJ)
+
+
+def virtual_normal_matrix(
+    system: EquationSystem, pattern: BlockPattern, edges: tuple[IntArray, IntArray] | None
+) -> tuple[sp.csc_matrix, bytes | None]:
+    """The reduced normal matrix A_sub^H W A_sub in `pattern`'s order, and its pattern key
+    (None when rows beyond the edge equations change the pattern)."""
+    blocks = None if edges is None else edge_blocks(system, *edges)
+    if blocks is None:
+        return normal_matrix(pattern.reduce_columns(system.matrix), system.weight), None
+    M = pattern.matrix(blocks)
+    m2 = 2 * len(edges[0]) if edges is not None else 0
+    if system.n_equations == m2:
+        return M, pattern.key
+    extra = pattern.reduce_columns(system.matrix[m2:])
+    return sp.csc_matrix(M + normal_matrix(extra, system.weight[m2:])), None
+
+
 def solve_anchored(
-    system: EquationSystem, anchor: int, axis_length: float, solver: Solver = "auto"
+    system: EquationSystem,
+    anchor: int,
+    axis_length: float,
+    solver: Solver = "auto",
+    ordering: Ordering = "amd",
+    edges: tuple[IntArray, IntArray] | None = None,
 ) -> AnchoredSolution:
-    """Weighted least squares with the anchor's virtual points at (L rho, i L rho)."""
+    """Weighted least squares with the anchor's virtual points at (L rho, i L rho).
+
+    With `edges` (the graph's (i, j)) the normal matrix is assembled from per-edge blocks into
+    the graph's cached reduced pattern (`structure.block_pattern`); otherwise it is formed by
+    sparse products on the reduced columns. Either way no column slice of A is formed: the
+    anchor's columns enter through A @ v_anchor.
+    """
     t0 = time.perf_counter()
     size = system.n_virtual
+    n = size // 2
     fixed = np.array([2 * anchor, 2 * anchor + 1])
-    keep = np.ones(size, dtype=bool)
-    keep[fixed] = False
-    A = sp.csc_matrix(system.matrix)
-    A_sub = A[:, keep]
+    backend = resolve_solver(solver)
+    order = ordering if backend == "cholmod" else "natural"
+    if edges is not None:
+        pattern = block_pattern(edges[0], edges[1], n, 2, anchor, order)
+    else:
+        none = np.zeros(0, dtype=np.int64)
+        pattern = block_pattern(none, none, n, 2, anchor, "natural")
+    A = sp.csr_matrix(system.matrix)
     anchor_unit = np.array([axis_length, 1j * axis_length])
-    b1 = -(A[:, fixed] @ anchor_unit)  # the anchor's columns moved to the right, per unit rho
+    v_anchor = np.zeros(size, dtype=np.complex128)
+    v_anchor[fixed] = anchor_unit
+    b1 = -(A @ v_anchor)  # the anchor's columns moved to the right, per unit rho
     w = system.weight
-    M = normal_matrix(A_sub, w)
-    fact = factorize(M, solver, "linear: the virtual-point system")
+    M, key = virtual_normal_matrix(system, pattern, edges)
+    fact = factorize(
+        M, backend, "linear: the virtual-point system", ordering,
+        preordered=edges is not None and backend == "cholmod", pattern_key=key,
+    )
     t1 = time.perf_counter()
-    AhW = A_sub.conj().T @ sp.diags(w)
+    AhW = A.conj().T.tocsr()
     homogeneous = not np.any(system.rhs)
     targets = b1[:, None] if homogeneous else np.stack([b1, system.rhs], axis=1)
-    rhs = AhW @ targets
-    x = np.asarray(fact.solve(np.asarray(rhs)))
+
+    def normal_rhs(r: ComplexArray) -> ComplexArray:
+        return np.asarray(pattern.gather(AhW @ (w[:, None] * r)))
+
+    x = np.asarray(fact.solve(normal_rhs(targets)))
     # one step of iterative refinement on the least-squares residual: the normal equations
     # square the condition number, the correction recovers what that loses
-    x = x + np.asarray(fact.solve(np.asarray(AhW @ (targets - A_sub @ x))))
-    v1 = np.zeros(size, dtype=np.complex128)
-    v0 = np.zeros(size, dtype=np.complex128)
-    v1[keep], v1[fixed] = x[:, 0], anchor_unit
-    if not homogeneous:
-        v0[keep] = x[:, 1]
+    x = x + np.asarray(fact.solve(normal_rhs(targets - A @ pattern.expand(x))))
+    full = pattern.expand(x)
+    v1 = full[:, 0].copy()
+    v1[fixed] = anchor_unit
+    v0 = full[:, 1].copy() if not homogeneous else np.zeros(size, dtype=np.complex128)
     if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
     return AnchoredSolution(v0, v1, fact, t1 - t0, time.perf_counter() - t1)
@@ -120,7 +187,9 @@ class VirtualStage:
 
 
 #: the config fields a `VirtualStage` depends on
-STAGE_FIELDS = ("axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "anchor")
+STAGE_FIELDS = (
+    "axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "ordering", "anchor"
+)
 
 
 def solve_virtual(
@@ -136,7 +205,9 @@ def solve_virtual(
     if extra is not None:
         system = stack(system, extra)
     build_s = time.perf_counter() - t
-    sol = solve_anchored(system, anchor, config.axis_length, config.solver)
+    sol = solve_anchored(
+        system, anchor, config.axis_length, config.solver, config.ordering, (graph.i, graph.j)
+    )
     return VirtualStage(config, anchor, system, sol, build_s)
 
 
@@ -189,10 +260,14 @@ def finish_linear(
         # GPS triangles (paper section 4.2) arrive with the GPS issue; say so, never silently
         message += f"; {len(graph.gps)} GPS fixes not used (no GPS equations yet)"
     if config.position_refinement in ("linear", "gauss-newton"):
-        positions = refine_positions_linear(graph, theta, anchor, positions[anchor], config.solver)
+        positions = refine_positions_linear(
+            graph, theta, anchor, positions[anchor], config.solver, config.ordering
+        )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
-        poses, before, after, alpha = gauss_newton_step(graph, poses, anchor, config.solver)
+        poses, before, after, alpha = gauss_newton_step(
+            graph, poses, anchor, config.solver, ordering=config.ordering
+        )
         accepted = alpha > 0
         iterations = 1
         diagnostics.update(

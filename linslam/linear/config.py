@@ -16,6 +16,7 @@ ScaleTerms = Literal["J1+J2", "J1", "J2"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
+OrderingName = Literal["amd", "metis", "nesdis", "colamd", "natural"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,12 @@ class LinearConfig:
     solver: SolverName = "auto"
     """Sparse solver for the normal equations: "cholmod" (scikit-sparse, the complex Hermitian
     matrix factored directly), "scipy" (SuperLU), or "auto" (CHOLMOD when importable)."""
+
+    ordering: OrderingName = "amd"
+    """Fill-reducing ordering of the node graph for CHOLMOD, computed once per graph structure
+    and shared (expanded per block) by the virtual, position and Gauss-Newton systems: "amd",
+    "metis", "nesdis" (CHOLMOD's nested dissection), "colamd" or "natural" (none). SciPy's
+    SuperLU uses its own minimum-degree ordering whatever this says (solver plumbing)."""
 
     anchor: int | None = None
     """Pose (0-based index) whose frame fixes the gauge: p_a = 0, p_ax = L rho, p_ay = i L rho.

@@ -15,7 +15,10 @@ with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(
 (the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective
 decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
-assemble their normal matrices from per-edge blocks with one vectorised COO construction.
+assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scattered into the
+graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
+already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
+pattern is reused across calls (`solve_edge_system`).
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
-from linslam.linear.sparse_solve import Solver, factorize
+from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
+from linslam.linear.structure import Ordering, block_pattern
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -34,6 +38,25 @@ def rotation_matrices(theta: FloatArray) -> FloatArray:
     """R(theta), shape (..., 2, 2)."""
     c, s = np.cos(theta), np.sin(theta)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def edge_normal_blocks(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
+    """Per-edge normal blocks J^T W J (m, 2k, 2k) over (x_i, x_j), J = [Ai Aj] (m, d, 2k)."""
+    J = np.concatenate([Ai, Aj], axis=2)
+    return np.asarray(np.swapaxes(J, 1, 2) @ (weight @ J))
+
+
+def edge_gradient(
+    i: IntArray, j: IntArray, Ai: FloatArray, Aj: FloatArray, weight: FloatArray,
+    residual: FloatArray, n: int,
+) -> FloatArray:
+    """g = sum_e J_e^T W_e r_e, node-major (n k,)."""
+    k = Ai.shape[2]
+    off = np.arange(k)
+    Wr = np.einsum("mab,mb->ma", weight, residual)
+    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
+    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
+    return np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
 
 
 def assemble_normal(
@@ -48,31 +71,44 @@ def assemble_normal(
     """Normal equations of sum_e ||Ai_e x_i + Aj_e x_j + residual_e||^2_{weight_e}.
 
     Blocks are (m, d, k) for d-dimensional residuals and k unknowns per node; returns
-    (H, g) with H = sum J^T W J (size n k) and g = sum J^T W r, so the step is -H^-1 g.
+    (H, g) with H = sum J^T W J (size n k, node-major, no unknown held) and g = sum J^T W r,
+    so the step is -H^-1 g. (`solve_edge_system` solves the same system without forming the
+    full H.)
     """
     k = Ai.shape[2]
-    WAi, WAj = weight @ Ai, weight @ Aj
-    AiT, AjT = np.swapaxes(Ai, 1, 2), np.swapaxes(Aj, 1, 2)
-    blocks = {(0, 0): AiT @ WAi, (1, 1): AjT @ WAj, (0, 1): AiT @ WAj, (1, 0): AjT @ WAi}
-    node = (i, j)
-    rows, cols, vals = [], [], []
-    off = np.arange(k)
-    for (a, b), blk in blocks.items():
-        rows.append((k * node[a])[:, None, None] + off[None, :, None] + 0 * off[None, None, :])
-        cols.append((k * node[b])[:, None, None] + off[None, None, :] + 0 * off[None, :, None])
-        vals.append(blk)
-    H = sp.coo_matrix(
-        (
-            np.concatenate([v.ravel() for v in vals]),
-            (np.concatenate([r.ravel() for r in rows]), np.concatenate([c.ravel() for c in cols])),
-        ),
-        shape=(n * k, n * k),
-    ).tocsc()
-    Wr = np.einsum("mab,mb->ma", weight, residual)
-    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
-    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
-    g = np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
-    return H, g
+    blocks = edge_normal_blocks(Ai, Aj, weight)
+    local = np.concatenate([(k * i)[:, None] + np.arange(k), (k * j)[:, None] + np.arange(k)], 1)
+    rows = np.broadcast_to(local[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(local[:, None, :], blocks.shape).ravel()
+    H = sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n * k, n * k)).tocsc()
+    return H, edge_gradient(i, j, Ai, Aj, weight, residual, n)
+
+
+def solve_edge_system(
+    i: IntArray,
+    j: IntArray,
+    n: int,
+    Ai: FloatArray,
+    Aj: FloatArray,
+    weight: FloatArray,
+    residual: FloatArray,
+    fixed: int,
+    solver: Solver = "auto",
+    ordering: Ordering = "amd",
+    what: str = "system",
+) -> FloatArray:
+    """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
+    ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s unknowns held at zero, assembled directly
+    into the reduced, fill-reducing-ordered pattern of the graph (cached)."""
+    k = Ai.shape[2]
+    backend = resolve_solver(solver)
+    pattern = block_pattern(i, j, n, k, fixed, ordering if backend == "cholmod" else "natural")
+    H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
+    g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
+    fact = factorize(
+        H, backend, what, preordered=backend == "cholmod", pattern_key=pattern.key
+    )
+    return np.asarray(pattern.expand(-fact.solve(pattern.gather(g))), dtype=np.float64)
 
 
 def solve_fixed(
@@ -94,6 +130,7 @@ def refine_positions_linear(
     anchor: int,
     anchor_position: complex,
     solver: Solver = "auto",
+    ordering: Ordering = "amd",
 ) -> ComplexArray:
     """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
     n = graph.n_poses
@@ -107,8 +144,9 @@ def refine_positions_linear(
     # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
-    H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
-    step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
+    step = solve_edge_system(
+        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement"
+    )
     return anchor_position + step[0::2] + 1j * step[1::2]
 
 
@@ -130,15 +168,22 @@ def right_jacobian(xi: FloatArray) -> FloatArray:
 
 
 def gauss_newton_delta(
-    graph: PoseGraph, poses: FloatArray, anchor: int, solver: Solver = "auto"
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int,
+    solver: Solver = "auto",
+    ordering: Ordering = "amd",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
     T_ij = se2.between(poses[graph.i], poses[graph.j])
     Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
-    H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
-    return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
+    step = solve_edge_system(
+        graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
+        ordering, "Gauss-Newton step",
+    )
+    return step.reshape(-1, 3)
 
 
 def gauss_newton_step(
@@ -147,6 +192,7 @@ def gauss_newton_step(
     anchor: int,
     solver: Solver = "auto",
     halvings: int = 10,
+    ordering: Ordering = "amd",
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
@@ -154,7 +200,7 @@ def gauss_newton_step(
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
     poses are returned unchanged with step length 0.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver)
+    delta = gauss_newton_delta(graph, poses, anchor, solver, ordering)
     before = graph_cost(graph, poses)
     alpha = 1.0
     for _ in range(halvings + 1):

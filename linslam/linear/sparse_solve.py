@@ -7,10 +7,20 @@ matrix is first scaled to unit diagonal (Jacobi), so the factor's pivots lie in 
 the equation weights; both back-ends refuse a singular or numerically rank-deficient matrix
 with a `SolverError`: CHOLMOD by its not-positive-definite error, both by a pivot below
 `PIVOT_MIN`.
+
+CHOLMOD's symbolic analysis (the fill-reducing ordering and the elimination tree) depends only
+on the pattern, so it is cached by a digest of the pattern (and the dtype and ordering): a
+second matrix with the same pattern and new values is only refactored numerically
+(`Factor.cholesky`, a copy of the cached symbolic factor). A matrix already in a fill-reducing
+order (`preordered=True`, as `structure.BlockPattern` builds them) is analysed with the natural
+ordering. The simplicial LDL^T factorization is used: on these graphs' normal matrices it is
+faster than the supernodal one (city10000's complex matrix, one BLAS thread: 25 ms numeric
+against 51 ms with AMD).
 """
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,6 +32,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from linslam.errors import InputError, SolverError
+from linslam.linear.structure import LRU, Ordering
 from linslam.types import FloatArray
 
 Solver = Literal["auto", "cholmod", "scipy"]
@@ -33,6 +44,23 @@ try:  # optional dependency
     from sksparse import cholmod as _cholmod
 except ImportError:  # pragma: no cover - depends on the installation
     _cholmod = None
+
+
+_SYMBOLIC: LRU[object] = LRU()
+
+
+def clear_symbolic_cache() -> None:
+    """Forget the cached symbolic factorizations."""
+    _SYMBOLIC.clear()
+
+
+def pattern_digest(M: sp.csc_matrix) -> bytes:
+    """A digest of a CSC matrix's shape and pattern."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(np.asarray(M.shape, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(M.indptr, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(M.indices, dtype=np.int64).tobytes())
+    return h.digest()
 
 
 def cholmod_available() -> bool:
@@ -79,25 +107,52 @@ def normal_matrix(A: sp.spmatrix, weight: FloatArray) -> sp.csc_matrix:
     return sp.csc_matrix((M + M.conj().T) * 0.5)
 
 
-def factorize(M: sp.spmatrix, solver: Solver = "auto", what: str = "system") -> Factorization:
-    """Factor the Hermitian positive definite `M`; `SolverError` when it is singular."""
+def unit_diagonal(M: sp.csc_matrix) -> tuple[sp.csc_matrix, FloatArray]:
+    """(S M S, s) with S = diag(s), s = 1/sqrt(diag M): the Jacobi-scaled matrix, same pattern."""
+    s = 1.0 / np.sqrt(M.diagonal().real)
+    col = np.repeat(np.arange(M.shape[1]), np.diff(M.indptr))
+    data = M.data * (s[M.indices] * s[col])
+    return sp.csc_matrix((data, M.indices, M.indptr), shape=M.shape), s
+
+
+def factorize(
+    M: sp.spmatrix,
+    solver: Solver = "auto",
+    what: str = "system",
+    ordering: Ordering = "amd",
+    preordered: bool = False,
+    pattern_key: bytes | None = None,
+) -> Factorization:
+    """Factor the Hermitian positive definite `M`; `SolverError` when it is singular.
+
+    CHOLMOD orders the matrix by `ordering` (ignored when `preordered`: the natural order is
+    kept) and reuses a cached symbolic analysis of the same pattern (`pattern_key` names the
+    pattern when the caller knows it, else it is hashed). SuperLU orders by its minimum degree
+    on A^T + A whatever the arguments.
+    """
     backend = resolve_solver(solver)
     M = sp.csc_matrix(M)
-    if M.shape[0] == 0:
+    if M.shape[0] == 0:  # nothing to solve
         return Factorization(backend, lambda b: np.zeros_like(b), 1.0)
     diag = M.diagonal().real
     if not np.all(diag > 0):
         raise SolverError(f"{what} is rank-deficient: {int(np.sum(diag <= 0))} unknowns appear in "
                           "no equation with a positive weight")
-    s = 1.0 / np.sqrt(diag)
-    S = sp.diags(s)
-    M_unit = sp.csc_matrix(S @ M @ S)
+    M.sort_indices()
+    M_unit, s = unit_diagonal(M)
     if backend == "cholmod":
         assert _cholmod is not None
+        method = "natural" if preordered else ordering
+        key = (pattern_key or pattern_digest(M_unit), M_unit.dtype.kind, method)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", _cholmod.CholmodWarning)
-                factor = _cholmod.cholesky(M_unit)
+                symbolic = _SYMBOLIC.fetch(key)
+                if symbolic is None:
+                    symbolic = _SYMBOLIC.store(
+                        key, _cholmod.analyze(M_unit, mode="simplicial", ordering_method=method)
+                    )
+                factor = symbolic.cholesky(M_unit)  # type: ignore[attr-defined]
         except (_cholmod.CholmodNotPositiveDefiniteError, _cholmod.CholmodWarning) as err:
             raise SolverError(f"{what} is rank-deficient (CHOLMOD: {err})") from None
         pivots = np.abs(factor.D())

@@ -1,0 +1,235 @@
+"""One fill-reducing ordering per graph structure, shared by every system of the graph.
+
+Solver plumbing (beyond the paper). The linear back-end solves three sparse systems on the same
+pose graph: the complex virtual-point system (2 unknowns per node), the position system
+(2 real unknowns per node) and the Gauss-Newton system (3 per node), each with the anchor's
+block removed. All three have the node graph's pattern expanded by a k x k block, so one
+fill-reducing ordering of the n-node graph (`node_ordering`), expanded per block, serves them
+all. `block_pattern` turns it into a `BlockPattern`: the CSC pattern of the reduced,
+permuted normal matrix and the position of every entry of every edge's 2k x 2k block in it,
+so a normal matrix is assembled by one `bincount` and never sliced (`H[keep][:, keep]`).
+Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
+noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
+caches the symbolic factorization by the pattern in the same way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import Literal, TypeVar
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from linslam.types import IntArray
+
+Ordering = Literal["amd", "metis", "nesdis", "colamd", "natural"]
+"""Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
+COLAMD, or none ("natural", the node order of the file)."""
+
+#: how many graph structures the caches keep
+CACHE_SIZE = 8
+
+_T = TypeVar("_T")
+
+
+class LRU(OrderedDict[Hashable, _T]):
+    """A small least-recently-used cache."""
+
+    def __init__(self, size: int = CACHE_SIZE) -> None:
+        super().__init__()
+        self.size = size
+
+    def fetch(self, key: Hashable) -> _T | None:
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        return None
+
+    def store(self, key: Hashable, value: _T) -> _T:
+        self[key] = value
+        while len(self) > self.size:
+            self.popitem(last=False)
+        return value
+
+
+_ORDERINGS: LRU[IntArray] = LRU()
+_PATTERNS: LRU[BlockPattern] = LRU()
+
+
+def edges_key(i: IntArray, j: IntArray, n: int) -> bytes:
+    """A digest of the graph structure (n and the edge list)."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(np.int64(n).tobytes())
+    h.update(np.ascontiguousarray(i, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(j, dtype=np.int64).tobytes())
+    return h.digest()
+
+
+def node_adjacency(i: IntArray, j: IntArray, n: int) -> sp.csc_matrix:
+    """The n x n pattern of the node graph plus the diagonal (symmetric, values 1)."""
+    diag = np.arange(n)
+    rows = np.concatenate([i, j, diag])
+    cols = np.concatenate([j, i, diag])
+    M = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    M.data[:] = 1.0
+    return M
+
+
+def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "amd") -> IntArray:
+    """A fill-reducing permutation of the n nodes: position q of the order holds node perm[q].
+
+    Computed by CHOLMOD's analysis of the node graph's pattern; the identity for "natural" or
+    without scikit-sparse. Cached by the graph structure.
+    """
+    from linslam.linear.sparse_solve import _cholmod
+
+    if ordering == "natural" or _cholmod is None or n <= 1:
+        return np.arange(n)
+    key = (edges_key(i, j, n), ordering)
+    hit = _ORDERINGS.fetch(key)
+    if hit is not None:
+        return hit
+    factor = _cholmod.analyze(node_adjacency(i, j, n), mode="simplicial", ordering_method=ordering)
+    return _ORDERINGS.store(key, np.asarray(factor.P(), dtype=np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class BlockPattern:
+    """The reduced normal matrix of a system with k unknowns per node, one node fixed, its
+    unknowns in the expanded node ordering; built from per-edge blocks over (x_i, x_j)."""
+
+    n: int
+    """Number of nodes."""
+    k: int
+    """Unknowns per node."""
+    fixed: int
+    """The node whose unknowns are held (removed from the system); -1 for none."""
+    index: IntArray
+    """(n k,): position of each unknown (node-major, k per node) in the reduced system, -1 for
+    the fixed node's."""
+    indptr: IntArray
+    """CSC column pointers of the full symmetric pattern (size + 1,)."""
+    indices: IntArray
+    """CSC row indices, sorted within each column."""
+    scatter: IntArray
+    """(m (2k)^2,): the data position of each entry of the edges' blocks, nnz for the entries on
+    the fixed node (dropped)."""
+    key: bytes
+    """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
+
+    @property
+    def size(self) -> int:
+        return int(len(self.indptr) - 1)
+
+    @property
+    def nnz(self) -> int:
+        return int(len(self.indices))
+
+    def matrix(self, blocks: NDArray) -> sp.csc_matrix:
+        """The normal matrix from per-edge blocks (m, 2k, 2k) over (x_i, x_j): real or complex.
+
+        The blocks are first made exactly Hermitian, (B + B^H)/2: a matrix product leaves
+        rounding-level asymmetry and imaginary diagonals, which CHOLMOD refuses as not
+        positive definite; the sums of conjugate entries then run in the same order, so the
+        assembled matrix is exactly Hermitian too.
+        """
+        B = np.asarray(blocks)
+        flat = (0.5 * (B + np.swapaxes(B, 1, 2).conj())).reshape(-1)
+        length = self.nnz + 1
+        if np.iscomplexobj(flat):
+            data = np.bincount(self.scatter, flat.real, length) + 1j * np.bincount(
+                self.scatter, flat.imag, length
+            )
+        else:
+            data = np.bincount(self.scatter, flat, length)
+        return sp.csc_matrix(
+            (data[:-1], self.indices, self.indptr), shape=(self.size, self.size)
+        )
+
+    def gather(self, full: NDArray) -> NDArray:
+        """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""
+        out = np.empty((self.size, *np.shape(full)[1:]), dtype=np.asarray(full).dtype)
+        keep = self.index >= 0
+        out[self.index[keep]] = np.asarray(full)[keep]
+        return out
+
+    def expand(self, reduced: NDArray) -> NDArray:
+        """The full node-major vector of a reduced one, zeros at the fixed node."""
+        r = np.asarray(reduced)
+        out = np.zeros((len(self.index), *r.shape[1:]), dtype=r.dtype)
+        keep = self.index >= 0
+        out[keep] = r[self.index[keep]]
+        return out
+
+    def reduce_columns(self, A: sp.spmatrix) -> sp.csr_matrix:
+        """A's columns (node-major unknowns) in the reduced order, the fixed node's dropped."""
+        A = sp.csr_matrix(A)
+        col = self.index[A.indices]
+        keep = col >= 0
+        rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))[keep]
+        counts = np.bincount(rows, minlength=A.shape[0])
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        return sp.csr_matrix((A.data[keep], col[keep], indptr), shape=(A.shape[0], self.size))
+
+
+def block_index(perm: IntArray, k: int, fixed: int) -> IntArray:
+    """Reduced position of every node-major unknown: nodes in `perm` order, k each, the fixed
+    node's -1."""
+    n = len(perm)
+    order = perm[perm != fixed] if fixed >= 0 else perm
+    rank = np.full(n, -1, dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    index = (k * rank)[:, None] + np.arange(k)[None, :]
+    index[rank < 0] = -1
+    return index.reshape(-1)
+
+
+def block_pattern(
+    i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "amd"
+) -> BlockPattern:
+    """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure."""
+    key = (edges_key(i, j, n), k, fixed, ordering)
+    hit = _PATTERNS.fetch(key)
+    if hit is not None:
+        return hit
+    index = block_index(node_ordering(i, j, n, ordering), k, fixed)
+    i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+    size = int(np.count_nonzero(index >= 0))
+    local = np.concatenate(
+        [(k * np.asarray(i))[:, None] + np.arange(k), (k * np.asarray(j))[:, None] + np.arange(k)],
+        axis=1,
+    )  # (m, 2k) node-major unknowns of each edge
+    pos = index[local]
+    rows = np.broadcast_to(pos[:, :, None], (len(pos), 2 * k, 2 * k)).reshape(-1)
+    cols = np.broadcast_to(pos[:, None, :], (len(pos), 2 * k, 2 * k)).reshape(-1)
+    valid = (rows >= 0) & (cols >= 0)
+    # every node's own block (so no unknown is missing from the pattern, even a node of no edge)
+    diag = np.arange(size)
+    own = (diag // k) * k
+    d_rows = (own[:, None] + np.arange(k)).reshape(-1)
+    d_cols = np.repeat(diag, k)
+    lin = np.concatenate([cols[valid] * size + rows[valid], d_cols * size + d_rows])
+    uniq, inverse = np.unique(lin, return_inverse=True)
+    nnz = len(uniq)
+    scatter = np.full(len(rows), nnz, dtype=np.int64)
+    scatter[valid] = inverse[: int(valid.sum())]
+    indices = np.asarray(uniq % size, dtype=np.int64)
+    counts = np.bincount(uniq // size, minlength=size)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    digest = hashlib.blake2b(key[0] + repr(key[1:]).encode(), digest_size=16).digest()
+    pattern = BlockPattern(n, k, fixed, index, indptr, indices, scatter, digest)
+    return _PATTERNS.store(key, pattern)
+
+
+def clear_caches() -> None:
+    """Forget every cached ordering and pattern (and `sparse_solve`'s symbolic factors)."""
+    from linslam.linear.sparse_solve import clear_symbolic_cache
+
+    _ORDERINGS.clear()
+    _PATTERNS.clear()
+    clear_symbolic_cache()

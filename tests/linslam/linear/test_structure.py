@@ -1,0 +1,160 @@
+"""One ordering per graph: the reused-ordering systems agree with dense reference solves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from linslam import se2
+from linslam.cost import edge_residuals
+from linslam.linear import structure
+from linslam.linear.backend import solve_anchored
+from linslam.linear.equations import build_edge_equations, substitute_nodes
+from linslam.linear.equations import stack as stack_systems
+from linslam.linear.refine import (
+    assemble_normal,
+    gauss_newton_delta,
+    refine_positions_linear,
+    solve_edge_system,
+)
+from linslam.linear.sparse_solve import _SYMBOLIC, cholmod_available, factorize
+from tests.linslam.linear.builders import tree_with_chords
+
+needs_cholmod = pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
+ORDERINGS = ["amd", "metis", "nesdis", "colamd", "natural"]
+CASES = [("scipy", "amd")] + [pytest.param("cholmod", o, marks=needs_cholmod) for o in ORDERINGS]
+
+
+def noisy_graph(seed: int = 0, n: int = 30, chords: int = 25):
+    rng = np.random.default_rng(seed)
+    return tree_with_chords(n, chords, rng, noise_rng=rng)
+
+
+def dense_step(Ai, Aj, W, r, i, j, n, fixed):
+    """argmin_x sum ||Ai x_i + Aj x_j + r||^2_W with x_fixed = 0, by dense lstsq."""
+    k = Ai.shape[2]
+    m, d = r.shape
+    rows = np.zeros((m * d, n * k))
+    for e in range(m):
+        Lw = np.linalg.cholesky(W[e]).T  # W = Lw^T Lw
+        rows[e * d : e * d + d, k * i[e] : k * i[e] + k] += Lw @ Ai[e]
+        rows[e * d : e * d + d, k * j[e] : k * j[e] + k] += Lw @ Aj[e]
+    rhs = -np.concatenate([np.linalg.cholesky(W[e]).T @ r[e] for e in range(m)])
+    free = np.ones(n * k, dtype=bool)
+    free[k * fixed : k * fixed + k] = False
+    x = np.zeros(n * k)
+    x[free] = np.linalg.lstsq(rows[:, free], rhs, rcond=None)[0]
+    return x
+
+
+@pytest.mark.parametrize(("solver", "ordering"), CASES)
+@pytest.mark.parametrize("k", [2, 3])
+def test_edge_systems_match_dense_lstsq(solver, ordering, k):
+    g = noisy_graph(1)
+    rng = np.random.default_rng(5)
+    m, n = g.n_edges, g.n_poses
+    Ai, Aj = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k))
+    r = rng.normal(size=(m, k))
+    x = solve_edge_system(g.i, g.j, n, Ai, Aj, g.information[:, :k, :k], r, 7, solver, ordering)
+    ref = dense_step(Ai, Aj, g.information[:, :k, :k], r, g.i, g.j, n, 7)
+    assert np.allclose(x, ref, atol=1e-9 * np.abs(ref).max())
+    assert np.all(x[k * 7 : k * 7 + k] == 0)
+
+
+@pytest.mark.parametrize(("solver", "ordering"), CASES)
+def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering):
+    g = noisy_graph(2)
+    rng = np.random.default_rng(6)
+    m, n, k, fixed = g.n_edges, g.n_poses, 3, 4
+    Ai, Aj = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k))
+    W = g.information
+    H_full, _ = assemble_normal(g.i, g.j, Ai, Aj, W, np.zeros((m, k)), n)
+    order = ordering if solver == "cholmod" else "natural"
+    pattern = structure.block_pattern(g.i, g.j, n, k, fixed, order)
+    from linslam.linear.refine import edge_normal_blocks
+
+    H = pattern.matrix(edge_normal_blocks(Ai, Aj, W)).toarray()
+    keep = pattern.index >= 0
+    ref = H_full.toarray()[np.ix_(keep, keep)]
+    got = H[np.ix_(pattern.index[keep], pattern.index[keep])]
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    assert np.array_equal(H, H.T)  # exactly symmetric
+    # the ordering is a permutation of the free unknowns, node blocks kept together
+    assert sorted(pattern.index[keep]) == list(range(pattern.size))
+    assert np.all(np.diff(pattern.index.reshape(n, k)[np.arange(n) != fixed], axis=1) == 1)
+
+
+@pytest.mark.parametrize(("solver", "ordering"), CASES)
+@pytest.mark.parametrize("with_gps", [False, True])
+def test_virtual_system_matches_dense_lstsq(solver, ordering, with_gps):
+    g = noisy_graph(3)
+    L, anchor = 2.0, 5
+    system = build_edge_equations(g, L, "division_free")
+    if with_gps:  # rows on node positions: the generic (non-block) path
+        rng = np.random.default_rng(7)
+        E = sp.random(6, g.n_poses, density=0.3, random_state=rng) + 0j
+        system = stack_systems(system, substitute_nodes(E, rng.normal(size=6) + 0j, np.ones(6)))
+    sol = solve_anchored(system, anchor, L, solver, ordering, (g.i, g.j))
+    A = system.matrix.toarray()
+    sw = np.sqrt(system.weight)[:, None]
+    free = np.ones(A.shape[1], dtype=bool)
+    free[[2 * anchor, 2 * anchor + 1]] = False
+    unit = np.array([L, 1j * L])
+    b1 = -A[:, ~free] @ unit
+    targets = np.stack([b1, system.rhs], axis=1)
+    ref = np.linalg.lstsq(sw * A[:, free], sw * targets, rcond=None)[0]
+    assert np.allclose(sol.virtual1[free], ref[:, 0], atol=1e-9 * np.abs(ref).max())
+    assert np.allclose(sol.virtual1[~free], unit)
+    if with_gps:
+        assert np.allclose(sol.virtual0[free], ref[:, 1], atol=1e-9 * np.abs(ref).max())
+
+
+@needs_cholmod
+@pytest.mark.parametrize("ordering", ORDERINGS)
+def test_refine_and_gauss_newton_agree_across_orderings_and_with_scipy(ordering):
+    g = noisy_graph(4)
+    rng = np.random.default_rng(8)
+    theta = g.truth[:, 2] + rng.normal(0, 0.02, g.n_poses)
+    p_ref = refine_positions_linear(g, theta, 2, 0j, "scipy")
+    p = refine_positions_linear(g, theta, 2, 0j, "cholmod", ordering)
+    assert np.allclose(p, p_ref, atol=1e-10)
+    poses = se2.from_complex(p, np.exp(1j * theta))
+    d_ref = gauss_newton_delta(g, poses, 2, "scipy")
+    d = gauss_newton_delta(g, poses, 2, "cholmod", ordering)
+    assert np.allclose(d, d_ref, atol=1e-10)
+    assert np.abs(edge_residuals(g, poses)).max() > 0  # a real step, not a zero one
+
+
+@needs_cholmod
+def test_refactorization_with_new_values_equals_a_fresh_factorization():
+    g = noisy_graph(5)
+    rng = np.random.default_rng(9)
+    m, n, k = g.n_edges, g.n_poses, 3
+    structure.clear_caches()
+    Ai, Aj, r = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k)), rng.normal(size=(m, k))
+    solve_edge_system(g.i, g.j, n, Ai, Aj, g.information, r, 0, "cholmod")
+    cached = len(_SYMBOLIC)
+    # same structure, new values: the cached symbolic analysis is reused (no new entry)
+    Ai2, Aj2, r2 = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k)), rng.normal(size=(m, k))
+    x_reused = solve_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod")
+    assert len(_SYMBOLIC) == cached
+    structure.clear_caches()
+    x_fresh = solve_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod")
+    assert np.array_equal(x_reused, x_fresh)
+    # and an earlier factorization is not disturbed by a later one of the same pattern
+    M1 = sp.csc_matrix(sp.diags(rng.uniform(1, 2, 20)) + sp.eye(20, k=1) * 0.1
+                       + sp.eye(20, k=-1) * 0.1)
+    M2 = sp.csc_matrix(M1 * 3.0)
+    f1 = factorize(M1, "cholmod")
+    f2 = factorize(M2, "cholmod")
+    b = rng.normal(size=20)
+    assert np.allclose(f1.solve(b), np.linalg.solve(M1.toarray(), b))
+    assert np.allclose(f2.solve(b), np.linalg.solve(M2.toarray(), b))
+
+
+def test_block_index_orders_nodes_and_drops_the_fixed_one():
+    perm = np.array([3, 0, 2, 1])
+    index = structure.block_index(perm, 2, 2)
+    # order without node 2: 3, 0, 1 -> node 3 at 0-1, node 0 at 2-3, node 1 at 4-5
+    assert index.tolist() == [2, 3, 4, 5, -1, -1, 0, 1]

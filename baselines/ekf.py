@@ -43,7 +43,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from baselines.kalman import ExtendedKalmanFilter
 from linslam import se2
@@ -53,7 +53,10 @@ from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph, require_connected
 from linslam.methods import register
+from linslam.se2 import between_jacobians, compose_jacobians, tangent_frame
 from linslam.types import FloatArray, IntArray
+
+__all__ = ["between_jacobians", "compose_jacobians", "tangent_frame"]  # re-exported
 
 STEP_AUGMENT, STEP_UPDATE, STEP_GPS = 0, 1, 2
 """Codes of `EkfRun.step_kinds`."""
@@ -121,48 +124,7 @@ class EkfRun:
 # ----- geometry: Jacobians of the models in (x, y, theta) coordinates ------------------------
 
 
-def tangent_frame(T: ArrayLike) -> FloatArray:
-    """G(T) = diag(R(theta), 1), shape (..., 3, 3): T (+) Exp(d) = T + G(T) d to first order."""
-    p = np.asarray(T, dtype=np.float64)
-    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
-    G = np.zeros(p.shape[:-1] + (3, 3))
-    G[..., 0, 0], G[..., 0, 1] = c, -s
-    G[..., 1, 0], G[..., 1, 1] = s, c
-    G[..., 2, 2] = 1.0
-    return G
-
-
-def compose_jacobians(T_a: ArrayLike, T_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """(d compose/d T_a, d compose/d T_b) of compose(T_a, T_b), each (..., 3, 3)."""
-    a, b = np.broadcast_arrays(np.asarray(T_a, dtype=np.float64), np.asarray(T_b, np.float64))
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    J_a = np.zeros(b.shape[:-1] + (3, 3))
-    J_a[..., 0, 0] = J_a[..., 1, 1] = J_a[..., 2, 2] = 1.0
-    J_a[..., 0, 2] = -s * b[..., 0] - c * b[..., 1]
-    J_a[..., 1, 2] = c * b[..., 0] - s * b[..., 1]
-    J_b = tangent_frame(a)
-    return J_a, J_b
-
-
-def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """(d between/d T_w_i, d between/d T_w_j) of between(T_w_i, T_w_j), each (..., 3, 3).
-
-    With t = R_i^T (p_j - p_i) = (t_x, t_y): d t/d p_i = -R_i^T, d t/d theta_i = (t_y, -t_x),
-    d t/d p_j = R_i^T, and the angle theta_j - theta_i has derivatives -1 and 1.
-    """
-    a = np.asarray(T_w_i, dtype=np.float64)
-    b = np.asarray(T_w_j, dtype=np.float64)
-    t = se2.between(a, b)
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    shape = t.shape[:-1] + (3, 3)
-    H_j = np.zeros(shape)
-    H_j[..., 0, 0], H_j[..., 0, 1] = c, s
-    H_j[..., 1, 0], H_j[..., 1, 1] = -s, c
-    H_j[..., 2, 2] = 1.0
-    H_i = -H_j
-    H_i[..., 0, 2] = t[..., 1]
-    H_i[..., 1, 2] = -t[..., 0]
-    return H_i, H_j
+# tangent_frame, compose_jacobians and between_jacobians live in linslam.se2
 
 
 def _wrap_residual(z: FloatArray, hx: FloatArray) -> FloatArray:

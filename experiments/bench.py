@@ -1,40 +1,130 @@
-"""Benchmark: every contender in one process on the same input, repeated, medians and ratios.
+"""Benchmark: every contender in one process on the same input, repeated, with accuracy.
 
-`python -m experiments.bench [--repeats R] [--out FILE.json] [--data DIR]` runs, on the real
-data sets (intel, manhattan, city10000): the linear back-end's equation build alone; the linear
-back-end (paper and best presets) with CHOLMOD and with SciPy; GTSAM LM, LAGO, FAST-Sync and
-linear+lm. Times are medians over the repeats after one warm-up; ratios are against GTSAM LM's
-solve time on the same graph. Keys are stable dotted names (`intel.gtsam_lm.solve_s`) so a run
-can be compared with a committed baseline (`experiments/bench_baseline.json`).
+`python -m experiments.bench [--repeats R] [--out FILE.json] [--compare BASELINE.json]
+[--graphs intel manhattan ...] [--orderings] [--scipy] [--no-rss]` runs, per graph (the real
+files intel, manhattan, city10000 by default; `manhattan-N` / `intel-N` generate a graph of N
+poses, seed 0, whose truth then gives `ate_truth`):
+
+- the physical reference: the paper preset's equation build, and one CHOLMOD factorization
+  (analysis + numeric, CHOLMOD's defaults) of its reduced normal matrix alone, timed apart;
+- the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
+  construction, `setup_s`, timed apart from its solve), optionally linear-best with each
+  fill-reducing ordering (`--orderings`) and with SciPy (`--scipy`).
+
+Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
+the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
+the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl) while timing.
+Accuracy sits beside every timing: f, f/f* against the best-known optimum
+(`linslam.optimum.best_known_optimum` when available, else GTSAM LM's minimum from the
+file's start; `meta.optimum` says which), ATE against that optimum and, on generated graphs,
+against the truth. Peak RSS is measured per contender in a fresh child process
+(`--no-rss` skips it). The contract (key names, units, directions, `--compare`) is
+`experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by more than 20 %.
+The machine is shared: absolute times are noisy, the ratios of contenders timed in the same
+process are the figures to read.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import resource
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
-from functools import partial
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
 
 from datasets.registry import data_dir
+from experiments.bench_contract import (
+    TOLERANCE,
+    Metric,
+    compare,
+    load_metrics,
+    metric_key,
+    run_metadata,
+)
 from linslam.cost import graph_cost
+from linslam.graph import PoseGraph
 from linslam.io import read_graph
 from linslam.io.atomic import atomic_write
+from linslam.linear.backend import anchor_index
+from linslam.linear.config import paper_preset
 from linslam.linear.equations import build_edge_equations
-from linslam.linear.sparse_solve import cholmod_available
+from linslam.linear.sparse_solve import cholmod_available, normal_matrix, unit_diagonal
 from linslam.methods import get_method
+from linslam.metrics import trajectory_error
 
-GRAPHS = ("intel.g2o", "manhattan.g2o", "city10000.g2o")
-CONTENDERS: tuple[tuple[str, dict[str, str]], ...] = (
-    ("linear-paper", {}), ("linear-best", {}),
-    ("linear-paper", {"solver": "scipy"}), ("linear-best", {"solver": "scipy"}),
-    ("gtsam-lm", {}), ("lago", {}), ("fastsync", {}), ("linear+lm", {}),
-)
+REAL_GRAPHS = ("intel", "manhattan", "city10000")
+CONTENDERS = ("linear-paper", "linear-best", "lago", "fastsync", "gtsam-lm")
+ORDERINGS = ("amd", "metis", "nesdis", "colamd")
 
 
-def median_time(fn: Callable[[], object], repeats: int) -> float:
+@dataclasses.dataclass(frozen=True)
+class Contender:
+    """A method and its overrides under a benchmark label."""
+
+    label: str
+    """The label in the keys (`linear-best@metis`)."""
+    method: str
+    """The registered method."""
+    overrides: dict[str, str]
+    """`--set` style overrides."""
+
+
+def load_graph(name: str, data: Path) -> PoseGraph:
+    """A real file (`intel`) or a generated graph (`manhattan-5000`, `intel-2000`, seed 0)."""
+    if "-" in name:
+        from datasets.generate import generate
+
+        kind, n = name.rsplit("-", 1)
+        return generate(kind, n=int(n), seed=0)
+    return read_graph(data / f"{name}.g2o")
+
+
+def reference_optimum(graph: PoseGraph) -> tuple[np.ndarray, float, str]:
+    """(poses, f*, source) of the best-known optimum."""
+    try:
+        from linslam.optimum import best_known_optimum  # type: ignore[import-not-found]
+    except ImportError:
+        best_known_optimum = None
+    if best_known_optimum is not None:
+        opt = best_known_optimum(graph)
+        return np.asarray(opt.poses), float(opt.f_star), "linslam.optimum.best_known_optimum"
+    lm = get_method("gtsam-lm")
+    est = lm.solve(graph, lm.config())
+    return est.poses, float(graph_cost(graph, est.poses)), "gtsam-lm from the file's start"
+
+
+def physical_reference(graph: PoseGraph, repeats: int) -> dict[str, float]:
+    """Median seconds of the paper preset's equation build and of one CHOLMOD factorization
+    (analysis and numeric, CHOLMOD's defaults) of its reduced, unit-diagonal normal matrix."""
+    config = paper_preset()
+    build = median_of(lambda: build_edge_equations(graph, config.axis_length, config.equation_form,
+                                                   config.eps_thres, config.edge_variance),
+                      max(repeats, 10))
+    out = {"build_s": build}
+    if cholmod_available():
+        from sksparse import cholmod
+
+        system = build_edge_equations(graph, config.axis_length, config.equation_form,
+                                      config.eps_thres, config.edge_variance)
+        a = anchor_index(graph, config)
+        keep = np.ones(system.n_virtual, dtype=bool)
+        keep[[2 * a, 2 * a + 1]] = False
+        M, _ = unit_diagonal(normal_matrix(sp.csc_matrix(system.matrix)[:, keep], system.weight))
+        out["factor_s"] = median_of(lambda: cholmod.cholesky(M), max(repeats, 5))
+        out["total_s"] = out["build_s"] + out["factor_s"]
+    return out
+
+
+def median_of(fn: Callable[[], object], repeats: int) -> float:
     fn()  # warm-up
     times = []
     for _ in range(repeats):
@@ -44,54 +134,181 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
-def key(name: str, overrides: dict[str, str]) -> str:
-    suffix = "".join(f"_{v}" for v in overrides.values())
-    return (name + suffix).replace("-", "_").replace("+", "_")
+def time_contenders(
+    graph: PoseGraph, contenders: list[Contender], repeats: int
+) -> dict[str, dict[str, Any]]:
+    """Warm-up, then `repeats` round-robin rounds: medians of total, setup and solve seconds."""
+    prepared = []
+    for c in contenders:
+        method = get_method(c.method)
+        prepared.append((c, method, method.config(c.overrides)))
+    runs: dict[str, dict[str, Any]] = {}
+    for c, method, config in prepared:
+        t = time.perf_counter()
+        est = method.solve(graph, config)
+        runs[c.label] = {"cold_s": time.perf_counter() - t, "total": [], "setup": [], "solve": [],
+                         "estimate": est}
+    for _ in range(repeats):
+        for c, method, config in prepared:
+            t = time.perf_counter()
+            est = method.solve(graph, config)
+            r = runs[c.label]
+            r["total"].append(time.perf_counter() - t)
+            r["setup"].append(est.setup_s)
+            r["solve"].append(est.solve_s)
+            r["estimate"] = est
+    return runs
 
 
-def run(data: Path, repeats: int) -> dict[str, float]:
-    out: dict[str, float] = {"cholmod_available": float(cholmod_available())}
-    for file in GRAPHS:
-        graph = read_graph(data / file)
-        g = Path(file).stem
-        out[f"{g}.linear.build_s"] = median_time(partial(build_edge_equations, graph), 20)
-        for name, overrides in CONTENDERS:
-            method = get_method(name)
-            config = method.config(overrides)
-            setups, solves = [], []
-            est = method.solve(graph, config)  # warm-up
-            for _ in range(repeats):
-                est = method.solve(graph, config)
-                setups.append(est.setup_s)
-                solves.append(est.solve_s)
-            k = f"{g}.{key(name, overrides)}"
-            out[f"{k}.setup_s"] = statistics.median(setups)
-            out[f"{k}.solve_s"] = statistics.median(solves)
-            out[f"{k}.cost"] = graph_cost(graph, est.poses)
-        lm = out[f"{g}.gtsam_lm.solve_s"]
-        for name, overrides in CONTENDERS:
-            k = f"{g}.{key(name, overrides)}"
-            out[f"{k}.solve_vs_gtsam_lm"] = out[f"{k}.solve_s"] / lm
-        for preset in ("linear_paper", "linear_best"):
-            out[f"{g}.{preset}.cholmod_speedup"] = (
-                out[f"{g}.{preset}_scipy.solve_s"] / out[f"{g}.{preset}.solve_s"]
-            )
+def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
+    """(peak RSS of a fresh process that loads the graph and runs the contender once, the
+    same process's RSS before the solve), in MB."""
+    cmd = [sys.executable, "-m", "experiments.bench", "--child", graph_name, c.method,
+           json.dumps(c.overrides), "--data", str(data)]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    figures = json.loads(out.strip().splitlines()[-1])
+    return figures["peak_mb"], figures["before_mb"]
+
+
+def child(graph_name: str, method_name: str, overrides: str, data: Path) -> None:
+    """The `--child` mode: one solve, then the peak RSS as a JSON line."""
+    from threadpoolctl import threadpool_limits
+
+    graph = load_graph(graph_name, data)
+    method = get_method(method_name)
+    config = method.config(json.loads(overrides))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    with threadpool_limits(1):
+        method.solve(graph, config)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"peak_mb": peak, "before_mb": before}))
+
+
+def bench_graph(
+    name: str, data: Path, contenders: list[Contender], repeats: int, rss: bool
+) -> tuple[dict[str, Metric], str]:
+    graph = load_graph(name, data)
+    g = metric_key(name)
+    out: dict[str, Metric] = {
+        f"{g}.poses": Metric(graph.n_poses, "count", "none"),
+        f"{g}.edges": Metric(graph.n_edges, "count", "none"),
+    }
+    opt_poses, f_star, source = reference_optimum(graph)
+    out[f"{g}.f_star"] = Metric(f_star, "count", "none")
+    ref = physical_reference(graph, repeats)
+    for k, v in ref.items():
+        out[f"{g}.reference.{k}"] = Metric(v, "s", "lower")
+    runs = time_contenders(graph, contenders, repeats)
+    for c in contenders:
+        r = runs[c.label]
+        k = metric_key(name, c.label)
+        est = r["estimate"]
+        f = graph_cost(graph, est.poses)
+        out[f"{k}.total_s"] = Metric(statistics.median(r["total"]), "s", "lower")
+        out[f"{k}.setup_s"] = Metric(statistics.median(r["setup"]), "s", "lower")
+        out[f"{k}.solve_s"] = Metric(statistics.median(r["solve"]), "s", "lower")
+        out[f"{k}.cold_s"] = Metric(r["cold_s"], "s", "lower")
+        out[f"{k}.f"] = Metric(f, "count", "lower")
+        out[f"{k}.f_ratio"] = Metric(f / f_star, "ratio", "lower")
+        out[f"{k}.ate_opt_m"] = Metric(trajectory_error(est.poses, opt_poses).ate_rmse, "m",
+                                       "lower")
+        if graph.truth is not None:
+            out[f"{k}.ate_truth_m"] = Metric(trajectory_error(est.poses, graph.truth).ate_rmse,
+                                             "m", "lower")
+        if rss:
+            peak, before = peak_rss_mb(name, data, c)
+            out[f"{k}.peak_rss_mb"] = Metric(peak, "MB", "lower")
+            out[f"{k}.solve_rss_mb"] = Metric(max(peak - before, 0.0), "MB", "lower")
+    total = {c.label: out[f"{metric_key(name, c.label)}.total_s"].value for c in contenders}
+    labels = set(total)
+    for fast in ("linear-best", "linear-paper"):
+        for slow in ("gtsam-lm", "lago", "fastsync"):
+            if {fast, slow} <= labels:
+                out[metric_key(name, "ratio", f"{slow}_over_{fast}")] = Metric(
+                    total[slow] / total[fast], "ratio", "higher")
+    if "linear-paper" in labels and "linear-best" in labels:
+        out[metric_key(name, "ratio", "linear-best_over_linear-paper")] = Metric(
+            total["linear-best"] / total["linear-paper"], "ratio", "lower")
+    if "linear-paper" in labels and "total_s" in ref:
+        out[metric_key(name, "ratio", "linear-paper_over_reference")] = Metric(
+            total["linear-paper"] / ref["total_s"], "ratio", "lower")
+    return out, source
+
+
+def contenders_for(orderings: bool, scipy: bool) -> list[Contender]:
+    out = [Contender(name, name, {}) for name in CONTENDERS]
+    if orderings and cholmod_available():
+        out += [Contender(f"linear-best@{o}", "linear-best", {"ordering": o}) for o in ORDERINGS]
+    if scipy:
+        out.append(Contender("linear-best@scipy", "linear-best", {"solver": "scipy"}))
     return out
 
 
-def main() -> None:
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from threadpoolctl import threadpool_limits
+
+    data = Path(args.data)
+    contenders = contenders_for(args.orderings, args.scipy)
+    metrics: dict[str, Metric] = {}
+    sources = {}
+    with threadpool_limits(1):
+        meta = run_metadata({
+            "repeats": args.repeats, "warmup": 1, "statistic": "median", "blas_pinned": 1,
+            "contenders": [dataclasses.asdict(c) for c in contenders],
+            "linear_best_config": dataclasses.asdict(get_method("linear-best").config()),
+            "cholmod_mode": "simplicial", "graphs": list(args.graphs),
+        })
+        for name in args.graphs:
+            figures, sources[name] = bench_graph(name, data, contenders, args.repeats,
+                                                 not args.no_rss)
+            metrics.update(figures)
+            print(f"{name}: done", file=sys.stderr, flush=True)
+    meta["optimum"] = sources
+    return {"meta": meta, "metrics": {k: m.as_json() for k, m in metrics.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--data", default=str(data_dir()), help="data directory (LINSLAM_DATA)")
-    parser.add_argument("--out", help="write the figures as JSON here")
-    args = parser.parse_args()
-    results = run(Path(args.data), args.repeats)
-    for k, v in results.items():
-        print(f"{k:48s} {v:.6g}")
-    if args.out:
-        with atomic_write(args.out) as fh:
-            json.dump(results, fh, indent=1, sort_keys=True)
+    parser.add_argument("--graphs", nargs="+", default=list(REAL_GRAPHS))
+    parser.add_argument("--orderings", action="store_true",
+                        help="also linear-best with each CHOLMOD ordering")
+    parser.add_argument("--scipy", action="store_true", help="also linear-best with SciPy")
+    parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS child runs")
+    parser.add_argument("--out", help="write the result JSON here")
+    parser.add_argument("--compare", metavar="BASELINE", help="exit 1 when a ratio regressed")
+    parser.add_argument("--current", metavar="RESULT",
+                        help="with --compare: compare this result file instead of running")
+    parser.add_argument("--tolerance", type=float, default=TOLERANCE)
+    parser.add_argument("--child", nargs=3, metavar=("GRAPH", "METHOD", "OVERRIDES"),
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        child(args.child[0], args.child[1], args.child[2], Path(args.data))
+        return 0
+    if args.repeats < 5:
+        print("bench: --repeats below 5 gives unstable medians", file=sys.stderr)
+    if args.current:
+        current = load_metrics(args.current)
+    else:
+        result = run(args)
+        for k, m in result["metrics"].items():
+            print(f"{k:56s} {m['value']:12.6g} {m['unit']:5s} {m['better']}")
+        if args.out:
+            with atomic_write(args.out) as fh:
+                json.dump(result, fh, indent=1, sort_keys=True)
+        current = {k: Metric(m["value"], m["unit"], m["better"])
+                   for k, m in result["metrics"].items()}
+    if args.compare:
+        regressions = compare(current, load_metrics(args.compare), args.tolerance)
+        for r in regressions:
+            print(f"REGRESSION {r}", file=sys.stderr)
+        if regressions:
+            return 1
+        print(f"no ratio regressed by more than {100 * args.tolerance:g} %", file=sys.stderr)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -127,3 +127,67 @@ def adjoint(T: ArrayLike) -> FloatArray:
     A[..., 1, 0], A[..., 1, 1], A[..., 1, 2] = s, c, -p[..., 0]
     A[..., 2, 2] = 1.0
     return A
+
+
+# ----- Jacobians (tested against finite differences in tests/linslam/test_se2.py) ----------
+
+
+def right_jacobian(xi: FloatArray) -> FloatArray:
+    """Right Jacobian Jr of SE(2)'s Exp at xi = (vx, vy, omega): Exp(xi + d) ~ Exp(xi) Exp(Jr d)."""
+    v1, v2, w = xi[:, 0], xi[:, 1], xi[:, 2]
+    small = np.abs(w) < 1e-4
+    ws = np.where(small, 1.0, w)
+    w2 = w * w
+    a = np.where(small, 1.0 - w2 / 6.0, np.sin(ws) / ws)  # sin w / w
+    b = np.where(small, w / 2.0 - w * w2 / 24.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
+    c = np.where(small, w / 6.0 - w * w2 / 120.0, (ws - np.sin(ws)) / ws**2)  # (w - sin w)/w^2
+    d = np.where(small, 0.5 - w2 / 24.0, (1.0 - np.cos(ws)) / ws**2)  # (1 - cos w)/w^2
+    J = np.zeros((len(xi), 3, 3))
+    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = a, b, v1 * c - v2 * d
+    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -b, a, v1 * d + v2 * c
+    J[:, 2, 2] = 1.0
+    return J
+
+
+def tangent_frame(T: ArrayLike) -> FloatArray:
+    """G(T) = diag(R(theta), 1), shape (..., 3, 3): T (+) Exp(d) = T + G(T) d to first order."""
+    p = np.asarray(T, dtype=np.float64)
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    G = np.zeros(p.shape[:-1] + (3, 3))
+    G[..., 0, 0], G[..., 0, 1] = c, -s
+    G[..., 1, 0], G[..., 1, 1] = s, c
+    G[..., 2, 2] = 1.0
+    return G
+
+
+def compose_jacobians(T_a: ArrayLike, T_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(d compose/d T_a, d compose/d T_b) of compose(T_a, T_b), each (..., 3, 3)."""
+    a, b = np.broadcast_arrays(np.asarray(T_a, dtype=np.float64), np.asarray(T_b, np.float64))
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    J_a = np.zeros(b.shape[:-1] + (3, 3))
+    J_a[..., 0, 0] = J_a[..., 1, 1] = J_a[..., 2, 2] = 1.0
+    J_a[..., 0, 2] = -s * b[..., 0] - c * b[..., 1]
+    J_a[..., 1, 2] = c * b[..., 0] - s * b[..., 1]
+    J_b = tangent_frame(a)
+    return J_a, J_b
+
+
+def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(d between/d T_w_i, d between/d T_w_j) of between(T_w_i, T_w_j), each (..., 3, 3).
+
+    With t = R_i^T (p_j - p_i) = (t_x, t_y): d t/d p_i = -R_i^T, d t/d theta_i = (t_y, -t_x),
+    d t/d p_j = R_i^T, and the angle theta_j - theta_i has derivatives -1 and 1.
+    """
+    a = np.asarray(T_w_i, dtype=np.float64)
+    b = np.asarray(T_w_j, dtype=np.float64)
+    t = between(a, b)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    shape = t.shape[:-1] + (3, 3)
+    H_j = np.zeros(shape)
+    H_j[..., 0, 0], H_j[..., 0, 1] = c, s
+    H_j[..., 1, 0], H_j[..., 1, 1] = -s, c
+    H_j[..., 2, 2] = 1.0
+    H_i = -H_j
+    H_i[..., 0, 2] = t[..., 1]
+    H_i[..., 1, 2] = -t[..., 0]
+    return H_i, H_j

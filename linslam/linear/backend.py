@@ -121,7 +121,7 @@ def solve_anchored(
     anchor: int,
     axis_length: float,
     solver: Solver = "auto",
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
     edges: tuple[IntArray, IntArray] | None = None,
 ) -> AnchoredSolution:
     """Weighted least squares with the anchor's virtual points at (L rho, i L rho).
@@ -265,15 +265,23 @@ def finish_linear(
         )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
-        poses, before, after, alpha = gauss_newton_step(
-            graph, poses, anchor, config.solver, ordering=config.ordering
-        )
-        accepted = alpha > 0
-        iterations = 1
+        alphas, before = [], graph_cost(graph, poses)
+        after = before
+        for _ in range(config.gauss_newton_steps):
+            poses, _, after, alpha = gauss_newton_step(
+                graph, poses, anchor, config.solver, ordering=config.ordering
+            )
+            alphas.append(alpha)
+            if alpha == 0:  # no step lowered the cost: the next would start from the same point
+                break
+        accepted = alphas[0] > 0
+        iterations = len(alphas)
         diagnostics.update(
-            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alpha
+            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alphas[0],
+            gn_steps=alphas,
         )
-        message += f"; Gauss-Newton step x{alpha:g}" if accepted else "; Gauss-Newton step rejected"
+        steps = ", ".join(f"x{a:g}" for a in alphas)
+        message += f"; Gauss-Newton steps {steps}" if accepted else "; Gauss-Newton step rejected"
         message += f" (cost {before:.6g} -> {after:.6g})"
     phases["refinement"] = time.perf_counter() - t
 

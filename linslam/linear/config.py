@@ -16,7 +16,7 @@ ScaleTerms = Literal["J1+J2", "J1", "J2"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
-OrderingName = Literal["amd", "metis", "nesdis", "colamd", "natural"]
+OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,12 @@ class LinearConfig:
     Gauss-Newton step of the full SE(2) problem (GTSAM's objective) linearised at that
     estimate, halved until it lowers the objective (at most 10 times, else not taken)."""
 
+    gauss_newton_steps: int = 1
+    """With position_refinement "gauss-newton": how many Gauss-Newton steps (each relinearised,
+    refactored and halved as described there) follow the linear position solve (beyond the
+    paper). On manhattan.g2o one step from L = 300 leaves f/f* = 1.027 and a second gives
+    1.0000."""
+
     eps_thres: float = 1e-9
     """epsilon_thres of Procedures 2-3, in the measurement's length unit: a virtual point j_x or
     j_y closer than this to i_x (or i_y) in frame i counts as coincident. The default is far
@@ -73,10 +79,11 @@ class LinearConfig:
     """Sparse solver for the normal equations: "cholmod" (scikit-sparse, the complex Hermitian
     matrix factored directly), "scipy" (SuperLU), or "auto" (CHOLMOD when importable)."""
 
-    ordering: OrderingName = "amd"
+    ordering: OrderingName = "auto"
     """Fill-reducing ordering of the node graph for CHOLMOD, computed once per graph structure
     and shared (expanded per block) by the virtual, position and Gauss-Newton systems: "amd",
-    "metis", "nesdis" (CHOLMOD's nested dissection), "colamd" or "natural" (none). SciPy's
+    "metis", "nesdis" (CHOLMOD's nested dissection), "colamd", "natural" (none), or "auto"
+    (AMD up to 50,000 poses, METIS beyond; see `linslam.linear.structure`). SciPy's
     SuperLU uses its own minimum-degree ordering whatever this says (solver plumbing)."""
 
     anchor: int | None = None
@@ -88,6 +95,9 @@ class LinearConfig:
             raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
         if not self.eps_thres >= 0:
             raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
+        if not (isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 1):
+            raise ValueError(f"gauss_newton_steps must be an integer >= 1, got "
+                             f"{self.gauss_newton_steps!r}")
         if self.anchor is not None and self.anchor < 0:
             raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
 
@@ -132,10 +142,11 @@ def best_preset() -> LinearConfig:
     families reproduces how much worse L = 30 does on manhattan.g2o than L >= 100.
     """
     return LinearConfig(
-        axis_length=30.0,
+        axis_length=300.0,
         equation_form="division_free",
-        edge_variance="paper",
+        edge_variance="propagated",
         position_refinement="gauss-newton",
+        gauss_newton_steps=1,
     )
 
 

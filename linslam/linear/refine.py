@@ -31,6 +31,7 @@ from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
 from linslam.linear.structure import Ordering, block_pattern
+from linslam.se2 import right_jacobian
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -94,7 +95,7 @@ def solve_edge_system(
     residual: FloatArray,
     fixed: int,
     solver: Solver = "auto",
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
     what: str = "system",
 ) -> FloatArray:
     """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
@@ -130,7 +131,7 @@ def refine_positions_linear(
     anchor: int,
     anchor_position: complex,
     solver: Solver = "auto",
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
 ) -> ComplexArray:
     """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
     n = graph.n_poses
@@ -150,29 +151,12 @@ def refine_positions_linear(
     return anchor_position + step[0::2] + 1j * step[1::2]
 
 
-def right_jacobian(xi: FloatArray) -> FloatArray:
-    """Right Jacobian Jr of SE(2)'s Exp at xi = (vx, vy, omega): Exp(xi + d) ~ Exp(xi) Exp(Jr d)."""
-    v1, v2, w = xi[:, 0], xi[:, 1], xi[:, 2]
-    small = np.abs(w) < 1e-4
-    ws = np.where(small, 1.0, w)
-    w2 = w * w
-    a = np.where(small, 1.0 - w2 / 6.0, np.sin(ws) / ws)  # sin w / w
-    b = np.where(small, w / 2.0 - w * w2 / 24.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
-    c = np.where(small, w / 6.0 - w * w2 / 120.0, (ws - np.sin(ws)) / ws**2)  # (w - sin w)/w^2
-    d = np.where(small, 0.5 - w2 / 24.0, (1.0 - np.cos(ws)) / ws**2)  # (1 - cos w)/w^2
-    J = np.zeros((len(xi), 3, 3))
-    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = a, b, v1 * c - v2 * d
-    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -b, a, v1 * d + v2 * c
-    J[:, 2, 2] = 1.0
-    return J
-
-
 def gauss_newton_delta(
     graph: PoseGraph,
     poses: FloatArray,
     anchor: int,
     solver: Solver = "auto",
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
@@ -192,7 +176,7 @@ def gauss_newton_step(
     anchor: int,
     solver: Solver = "auto",
     halvings: int = 10,
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).

@@ -37,6 +37,9 @@ from linslam.types import FloatArray
 
 Solver = Literal["auto", "cholmod", "scipy"]
 
+#: matrices of more unknowns than this are factored by CHOLMOD's "auto" mode, else simplicial
+SUPERNODAL_ABOVE = 60_000
+
 #: a unit-diagonal matrix whose factor has a pivot below this is numerically rank-deficient
 PIVOT_MIN = 1e-14
 
@@ -119,7 +122,7 @@ def factorize(
     M: sp.spmatrix,
     solver: Solver = "auto",
     what: str = "system",
-    ordering: Ordering = "amd",
+    ordering: Ordering = "auto",
     preordered: bool = False,
     pattern_key: bytes | None = None,
 ) -> Factorization:
@@ -142,15 +145,16 @@ def factorize(
     M_unit, s = unit_diagonal(M)
     if backend == "cholmod":
         assert _cholmod is not None
-        method = "natural" if preordered else ordering
-        key = (pattern_key or pattern_digest(M_unit), M_unit.dtype.kind, method)
+        method = "natural" if preordered else ("amd" if ordering == "auto" else ordering)
+        mode = "auto" if M_unit.shape[0] > SUPERNODAL_ABOVE else "simplicial"
+        key = (pattern_key or pattern_digest(M_unit), M_unit.dtype.kind, method, mode)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", _cholmod.CholmodWarning)
                 symbolic = _SYMBOLIC.fetch(key)
                 if symbolic is None:
                     symbolic = _SYMBOLIC.store(
-                        key, _cholmod.analyze(M_unit, mode="simplicial", ordering_method=method)
+                        key, _cholmod.analyze(M_unit, mode=mode, ordering_method=method)
                     )
                 factor = symbolic.cholesky(M_unit)  # type: ignore[attr-defined]
         except (_cholmod.CholmodNotPositiveDefiniteError, _cholmod.CholmodWarning) as err:

@@ -27,9 +27,15 @@ from numpy.typing import NDArray
 
 from linslam.types import IntArray
 
-Ordering = Literal["amd", "metis", "nesdis", "colamd", "natural"]
+Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 """Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
-COLAMD, or none ("natural", the node order of the file)."""
+COLAMD, none ("natural", the node order of the file), or "auto": AMD up to `METIS_ABOVE`
+nodes, METIS beyond (on a 100,000-pose Manhattan-like graph METIS's factor of the node graph
+takes 2.3x fewer flops than AMD's; on city10000 and manhattan.g2o AMD is as good and its
+analysis several times cheaper)."""
+
+#: "auto" ordering: METIS for node graphs of more nodes than this
+METIS_ABOVE = 50_000
 
 #: how many graph structures the caches keep
 CACHE_SIZE = 8
@@ -80,7 +86,7 @@ def node_adjacency(i: IntArray, j: IntArray, n: int) -> sp.csc_matrix:
     return M
 
 
-def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "amd") -> IntArray:
+def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto") -> IntArray:
     """A fill-reducing permutation of the n nodes: position q of the order holds node perm[q].
 
     Computed by CHOLMOD's analysis of the node graph's pattern; the identity for "natural" or
@@ -90,6 +96,8 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "amd") 
 
     if ordering == "natural" or _cholmod is None or n <= 1:
         return np.arange(n)
+    if ordering == "auto":
+        ordering = "metis" if n > METIS_ABOVE else "amd"
     key = (edges_key(i, j, n), ordering)
     hit = _ORDERINGS.fetch(key)
     if hit is not None:
@@ -190,7 +198,7 @@ def block_index(perm: IntArray, k: int, fixed: int) -> IntArray:
 
 
 def block_pattern(
-    i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "amd"
+    i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "auto"
 ) -> BlockPattern:
     """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure."""
     key = (edges_key(i, j, n), k, fixed, ordering)

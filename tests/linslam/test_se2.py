@@ -128,3 +128,58 @@ def test_small_angle_series_against_extended_precision():
         det = a * a + b * b
         ref = np.array([(a * x + b * y) / det, (-b * x + a * y) / det], dtype=np.float64)
         assert np.allclose(se2.log(np.array([16.25, -3.5, w]))[:2], ref, rtol=1e-12, atol=0)
+
+
+# ----- Jacobians against central finite differences --------------------------------------
+
+twist = st.floats(-3, 3, allow_nan=False)
+
+
+def numeric_jacobian(f, x, h=1e-6):
+    """d f / d x by central differences, f: (3,) -> (3,) with angles wrapped."""
+    cols = []
+    for a in range(3):
+        d = np.zeros(3)
+        d[a] = h
+        diff = f(x + d) - f(x - d)
+        diff[2] = se2.wrap_angle(diff[2])
+        cols.append(diff / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (3,), elements=twist))
+def test_right_jacobian_matches_finite_differences(xi):
+    # Exp(xi + d) = Exp(xi) Exp(Jr d): Jr = d/dd Log(Exp(xi)^-1 Exp(xi + d)) at d = 0
+    J = se2.right_jacobian(xi[None])[0]
+    num = numeric_jacobian(lambda x: se2.log(se2.between(se2.exp(xi), se2.exp(x))), xi)
+    assert np.allclose(J, num, atol=1e-6)
+
+
+def test_right_jacobian_small_angle_branch_is_continuous():
+    # the series branch (|w| < 1e-4) and the closed form meet at the switch
+    xi = np.array([[0.3, -0.7, 1e-4 * (1 - 1e-9)], [0.3, -0.7, 1e-4]])
+    J = se2.right_jacobian(xi)
+    assert np.allclose(J[0], J[1], atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(pose_batches(1), pose_batches(1))
+def test_compose_and_between_jacobians_match_finite_differences(A, B):
+    a, b = A[0], B[0]
+    J_a, J_b = se2.compose_jacobians(a, b)
+    assert np.allclose(J_a, numeric_jacobian(lambda x: se2.compose(x, b), a), atol=1e-5)
+    assert np.allclose(J_b, numeric_jacobian(lambda x: se2.compose(a, x), b), atol=1e-5)
+    H_i, H_j = se2.between_jacobians(a, b)
+    assert np.allclose(H_i, numeric_jacobian(lambda x: se2.between(x, b), a), atol=1e-5)
+    assert np.allclose(H_j, numeric_jacobian(lambda x: se2.between(a, x), b), atol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(pose_batches(1), arrays(np.float64, (3,), elements=st.floats(-1, 1)))
+def test_tangent_frame_is_the_first_order_retraction(A, d):
+    T = A[0]
+    h = 1e-6
+    step = (se2.compose(T, se2.exp(h * d)) - T) / h
+    step[2] = se2.wrap_angle(step[2] * h) / h
+    assert np.allclose(step, se2.tangent_frame(T) @ d, atol=1e-4)

@@ -22,7 +22,7 @@ from linslam.linear.sparse_solve import _SYMBOLIC, cholmod_available, factorize
 from tests.linslam.linear.builders import tree_with_chords
 
 needs_cholmod = pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
-ORDERINGS = ["amd", "metis", "nesdis", "colamd", "natural"]
+ORDERINGS = ["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 CASES = [("scipy", "amd")] + [pytest.param("cholmod", o, marks=needs_cholmod) for o in ORDERINGS]
 
 

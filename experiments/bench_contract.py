@@ -1,0 +1,144 @@
+"""The benchmark's contract: named figures with a unit and a direction, metadata, comparison.
+
+A benchmark result is a JSON object `{"meta": {...}, "metrics": {KEY: {"value", "unit",
+"better"}}}`. Keys are stable dotted names, `GRAPH.CONTENDER.FIGURE` (`city10000.linear_best.
+total_s`, `city10000.linear_best.f_ratio`) or `GRAPH.ratio.NAME` for ratios of contenders run
+in the same process (`city10000.ratio.gtsam_lm_over_linear_best`). `unit` is "s", "MB", "m",
+"ratio" or "count"; `better` is "lower", "higher" or "none".
+
+`compare(current, baseline, tolerance)` lists the figures of unit "ratio" (speed ratios and
+f/f*: both machine-independent) that are worse than the baseline's by more than `tolerance`
+(relative, in the figure's `better` direction). Times in seconds are not compared by default:
+they depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Literal
+
+Unit = Literal["s", "MB", "m", "ratio", "count"]
+Better = Literal["lower", "higher", "none"]
+
+#: relative regression of a ratio that `compare` reports
+TOLERANCE = 0.20
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One named figure of a benchmark run."""
+
+    value: float
+    """The figure (a median over the repeats for times)."""
+    unit: Unit
+    """Its unit."""
+    better: Better
+    """Which direction is an improvement."""
+
+    def as_json(self) -> dict[str, Any]:
+        return {"value": self.value, "unit": self.unit, "better": self.better}
+
+
+def metric_key(*parts: str) -> str:
+    """A dotted key from parts, method names made identifier-like (`linear-best` ->
+    `linear_best`, `linear+lm` -> `linear_lm`)."""
+    return ".".join(p.replace("-", "_").replace("+", "_").replace("@", "_") for p in parts)
+
+
+@dataclass(frozen=True)
+class Regression:
+    """A figure worse than the baseline's by more than the tolerance."""
+
+    key: str
+    baseline: float
+    current: float
+    change: float
+    """Relative change in the bad direction (0.25: 25 % worse)."""
+
+    def __str__(self) -> str:
+        return (f"{self.key}: {self.baseline:.6g} -> {self.current:.6g} "
+                f"({100 * self.change:+.1f} % worse)")
+
+
+def load_metrics(path: str | Path) -> dict[str, Metric]:
+    """The metrics of a benchmark JSON file; ValueError naming the file when it has none."""
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    if not isinstance(data, dict) or not isinstance(data.get("metrics"), dict):
+        raise ValueError(f"{path}: not a benchmark result (no 'metrics' object)")
+    out = {}
+    for k, m in data["metrics"].items():
+        try:
+            out[k] = Metric(float(m["value"]), m["unit"], m["better"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{path}: metric {k!r} is malformed ({err})") from None
+    return out
+
+
+def compare(
+    current: dict[str, Metric],
+    baseline: dict[str, Metric],
+    tolerance: float = TOLERANCE,
+    units: tuple[Unit, ...] = ("ratio",),
+) -> list[Regression]:
+    """Figures (of the given units, present in both) that regressed by more than `tolerance`."""
+    out = []
+    for key in sorted(set(current) & set(baseline)):
+        cur, base = current[key], baseline[key]
+        if cur.unit not in units or cur.better == "none" or base.value == 0:
+            continue
+        if cur.better == "lower":
+            change = (cur.value - base.value) / abs(base.value)
+        else:
+            change = (base.value - cur.value) / abs(base.value)
+        if change > tolerance:
+            out.append(Regression(key, base.value, cur.value, change))
+    return out
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def git_commit(root: Path) -> str:
+    """The commit of the working tree (with "+dirty" when it has changes), or "unknown"."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True,
+                               text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return rev + ("+dirty" if dirty else "")
+
+
+def run_metadata(extra: dict[str, Any]) -> dict[str, Any]:
+    """Versions, machine, BLAS threads (as threadpoolctl reports them), commit, plus `extra`."""
+    from threadpoolctl import threadpool_info
+
+    from linslam.linear.sparse_solve import cholmod_available
+
+    return {
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": git_commit(Path(__file__).resolve().parent.parent),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "load_average": list(os.getloadavg()),
+        "versions": {d: _version(d) for d in
+                     ("numpy", "scipy", "gtsam", "scikit-sparse", "threadpoolctl", "psutil")},
+        "cholmod_available": cholmod_available(),
+        "blas": [{"api": p.get("internal_api"), "threads": p.get("num_threads"),
+                  "library": p.get("filepath")} for p in threadpool_info()],
+        **extra,
+    }

@@ -1,0 +1,85 @@
+"""The benchmark's contract: keys, units, directions, and `--compare` on synthetic results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from experiments import bench
+from experiments.bench_contract import Metric, compare, load_metrics, metric_key
+
+
+def write(path, metrics: dict[str, tuple[float, str, str]]):
+    data = {"meta": {}, "metrics": {k: {"value": v, "unit": u, "better": b}
+                                    for k, (v, u, b) in metrics.items()}}
+    path.write_text(json.dumps(data))
+    return path
+
+
+BASE = {
+    "city10000.ratio.gtsam_lm_over_linear_best": (5.0, "ratio", "higher"),
+    "city10000.linear_best.f_ratio": (1.002, "ratio", "lower"),
+    "city10000.linear_best.total_s": (0.2, "s", "lower"),
+    "city10000.poses": (10000, "count", "none"),
+}
+
+
+def test_metric_keys_are_identifier_like():
+    assert metric_key("city10000", "linear-best", "total_s") == "city10000.linear_best.total_s"
+    assert metric_key("intel", "linear+lm") == "intel.linear_lm"
+    assert metric_key("intel", "linear-best@metis") == "intel.linear_best_metis"
+
+
+def test_compare_flags_ratios_worse_by_more_than_the_tolerance():
+    base = {k: Metric(*v) for k, v in BASE.items()}  # type: ignore[arg-type]
+    same = dict(base)
+    assert compare(same, base) == []
+    # a speed ratio 25 % lower (higher is better), an f/f* 0.1 % higher: only the first
+    worse = dict(base)
+    worse["city10000.ratio.gtsam_lm_over_linear_best"] = Metric(3.75, "ratio", "higher")
+    worse["city10000.linear_best.f_ratio"] = Metric(1.003, "ratio", "lower")
+    (r,) = compare(worse, base)
+    assert r.key == "city10000.ratio.gtsam_lm_over_linear_best"
+    assert r.change == pytest.approx(0.25)
+    # 15 % is within the 20 % tolerance; improvements never count
+    ok = dict(base)
+    ok["city10000.ratio.gtsam_lm_over_linear_best"] = Metric(4.25, "ratio", "higher")
+    ok["city10000.linear_best.f_ratio"] = Metric(0.5, "ratio", "lower")
+    assert compare(ok, base) == []
+    # an f/f* 30 % worse counts (lower is better)
+    bad_f = dict(base)
+    bad_f["city10000.linear_best.f_ratio"] = Metric(1.31, "ratio", "lower")
+    assert [r.key for r in compare(bad_f, base)] == ["city10000.linear_best.f_ratio"]
+    # seconds are not compared by default, but can be
+    slow = dict(base)
+    slow["city10000.linear_best.total_s"] = Metric(1.0, "s", "lower")
+    assert compare(slow, base) == []
+    assert [r.key for r in compare(slow, base, units=("s",))] == ["city10000.linear_best.total_s"]
+
+
+def test_compare_cli_exit_codes(tmp_path, capsys):
+    baseline = write(tmp_path / "base.json", BASE)
+    same = write(tmp_path / "same.json", BASE)
+    assert bench.main(["--compare", str(baseline), "--current", str(same)]) == 0
+    regressed = dict(BASE)
+    regressed["city10000.ratio.gtsam_lm_over_linear_best"] = (3.0, "ratio", "higher")
+    cur = write(tmp_path / "cur.json", regressed)
+    assert bench.main(["--compare", str(baseline), "--current", str(cur)]) == 1
+    assert "REGRESSION city10000.ratio.gtsam_lm_over_linear_best" in capsys.readouterr().err
+    # a key only in one of the files is not a regression
+    extra = dict(BASE)
+    extra["intel.ratio.new"] = (1.0, "ratio", "higher")
+    cur2 = write(tmp_path / "cur2.json", extra)
+    assert bench.main(["--compare", str(baseline), "--current", str(cur2)]) == 0
+
+
+def test_load_metrics_rejects_other_files(tmp_path):
+    p = tmp_path / "old.json"
+    p.write_text(json.dumps({"intel.gtsam_lm.solve_s": 0.1}))
+    with pytest.raises(ValueError, match="no 'metrics'"):
+        load_metrics(p)
+    q = tmp_path / "bad.json"
+    q.write_text(json.dumps({"metrics": {"a": {"value": 1}}}))
+    with pytest.raises(ValueError, match="'a' is malformed"):
+        load_metrics(q)

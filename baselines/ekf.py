@@ -56,8 +56,6 @@ from linslam.methods import register
 from linslam.se2 import between_jacobians, compose_jacobians, tangent_frame
 from linslam.types import FloatArray, IntArray
 
-__all__ = ["between_jacobians", "compose_jacobians", "tangent_frame"]  # re-exported
-
 STEP_AUGMENT, STEP_UPDATE, STEP_GPS = 0, 1, 2
 """Codes of `EkfRun.step_kinds`."""
 

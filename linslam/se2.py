@@ -149,6 +149,22 @@ def right_jacobian(xi: FloatArray) -> FloatArray:
     return J
 
 
+def right_jacobian_inverse(xi: FloatArray) -> FloatArray:
+    """Jr(xi)^-1 in closed form: Jr = [[B, c], [0, 1]] with B = [[a, b], [-b, a]], so
+    Jr^-1 = [[B^-1, -B^-1 c], [0, 1]] and B^-1 = [[a, -b], [b, a]] / (a^2 + b^2)."""
+    J = right_jacobian(xi)
+    a, b = J[:, 0, 0], J[:, 0, 1]
+    det = a * a + b * b
+    out = np.zeros_like(J)
+    out[:, 0, 0], out[:, 0, 1] = a / det, -b / det
+    out[:, 1, 0], out[:, 1, 1] = b / det, a / det
+    c = J[:, :2, 2]
+    out[:, 0, 2] = -(out[:, 0, 0] * c[:, 0] + out[:, 0, 1] * c[:, 1])
+    out[:, 1, 2] = -(out[:, 1, 0] * c[:, 0] + out[:, 1, 1] * c[:, 1])
+    out[:, 2, 2] = 1.0
+    return out
+
+
 def tangent_frame(T: ArrayLike) -> FloatArray:
     """G(T) = diag(R(theta), 1), shape (..., 3, 3): T (+) Exp(d) = T + G(T) d to first order."""
     p = np.asarray(T, dtype=np.float64)

@@ -269,7 +269,7 @@ def finish_linear(
         after = before
         for _ in range(config.gauss_newton_steps):
             poses, _, after, alpha = gauss_newton_step(
-                graph, poses, anchor, config.solver, ordering=config.ordering
+                graph, poses, anchor, config.solver, ordering=config.ordering, cost_before=after
             )
             alphas.append(alpha)
             if alpha == 0:  # no step lowered the cost: the next would start from the same point

@@ -31,7 +31,10 @@ from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
 from linslam.linear.structure import Ordering, block_pattern
-from linslam.se2 import right_jacobian
+from linslam.se2 import (
+    right_jacobian,  # noqa: F401  (re-exported; it lived here before)
+    right_jacobian_inverse,
+)
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -161,7 +164,7 @@ def gauss_newton_delta(
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
     T_ij = se2.between(poses[graph.i], poses[graph.j])
-    Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
+    Jinv = right_jacobian_inverse(e)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
     step = solve_edge_system(
         graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
@@ -177,15 +180,17 @@ def gauss_newton_step(
     solver: Solver = "auto",
     halvings: int = 10,
     ordering: Ordering = "auto",
+    cost_before: float | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
 
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
-    poses are returned unchanged with step length 0.
+    poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
+    when the caller has it.
     """
     delta = gauss_newton_delta(graph, poses, anchor, solver, ordering)
-    before = graph_cost(graph, poses)
+    before = graph_cost(graph, poses) if cost_before is None else cost_before
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))

@@ -141,3 +141,54 @@ def test_streams_are_independent_of_the_count_requested():
     a = streams(3, 3)[1].random(5)
     b = streams(3, 5)[1].random(5)
     np.testing.assert_array_equal(a, b)
+
+
+def test_cell_sampler_draws_the_same_distribution_as_the_pair_sampler():
+    from datasets.manhattan import closures_by_cells, draw_pairs, walk
+
+    config = ManhattanConfig(n_poses=3000)
+    truth = walk(config, np.random.default_rng(0))
+    counts = {"pairs": [], "cells": []}
+    for seed in range(12):
+        for name, fn in (("pairs", draw_pairs), ("cells", closures_by_cells)):
+            a, b = fn(truth, config, np.random.default_rng(seed))
+            d = np.linalg.norm(truth[a, :2] - truth[b, :2], axis=1)
+            assert np.all(d <= config.lc_radius + 1e-9) and np.all(b - a >= config.lc_min_gap)
+            assert np.all(np.diff(b) >= 0)  # sorted by (b, a)
+            assert len(set(zip(a.tolist(), b.tolist(), strict=True))) == len(a)  # no repeats
+            counts[name].append(len(a))
+    # the same walk, the same acceptance probabilities: the counts agree within their spread
+    # (binomial, sd ~ sqrt(mean)); 12 draws each give a standard error of about sd / 3.5
+    mp, mc = np.mean(counts["pairs"]), np.mean(counts["cells"])
+    assert abs(mp - mc) < 4 * np.sqrt(mp) / np.sqrt(6)
+
+
+def test_cell_sampler_with_probability_one_finds_every_close_pair():
+    from datasets.assemble import close_pairs
+    from datasets.manhattan import closures_by_cells, walk
+
+    config = ManhattanConfig(n_poses=600, lc_prob=1.0, lc_falloff=None)
+    truth = walk(config, np.random.default_rng(1))
+    a, b = closures_by_cells(truth, config, np.random.default_rng(0))
+    ra, rb = close_pairs(truth[:, :2], config.lc_radius, config.lc_min_gap)
+    assert np.array_equal(a, ra) and np.array_equal(b, rb)
+
+
+def test_the_world_grows_with_the_trajectory():
+    from datasets.manhattan import world_side
+
+    assert world_side(ManhattanConfig(n_poses=3500)) == 140.0
+    assert world_side(ManhattanConfig(n_poses=14000)) == pytest.approx(280.0)
+    assert world_side(ManhattanConfig(n_poses=14000, density_poses=None)) == 140.0
+
+
+@pytest.mark.slow
+def test_large_worlds_keep_the_closure_density():
+    g = generate_manhattan(ManhattanConfig(n_poses=60_000), 0)  # the "cells" sampler
+    loops = g.n_edges - (g.n_poses - 1)
+    assert loops <= round(0.6 * g.n_poses)
+    assert 1.4 < g.n_edges / g.n_poses <= 1.6 + 1e-9
+    fixed = ManhattanConfig(n_poses=20_000, density_poses=None, lc_per_pose=None)
+    grown = ManhattanConfig(n_poses=20_000, lc_per_pose=None)
+    dense = generate_manhattan(fixed, 0).n_edges
+    assert generate_manhattan(grown, 0).n_edges < dense

@@ -183,3 +183,10 @@ def test_tangent_frame_is_the_first_order_retraction(A, d):
     step = (se2.compose(T, se2.exp(h * d)) - T) / h
     step[2] = se2.wrap_angle(step[2] * h) / h
     assert np.allclose(step, se2.tangent_frame(T) @ d, atol=1e-4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (4, 3), elements=twist))
+def test_right_jacobian_inverse_is_the_inverse(xi):
+    assert np.allclose(se2.right_jacobian_inverse(xi), np.linalg.inv(se2.right_jacobian(xi)),
+                       atol=1e-9)

@@ -159,3 +159,78 @@ def test_count_coincident_sees_each_kind():
         g = graph_from_truth(truth, [0], [1])
         assert count_coincident(g, L) == expected
         assert count_coincident(g, 2 * L) == 0
+
+
+# ----- an independent scalar transcription of Procedures 2-3 --------------------------------
+
+
+def paper_triangle(t_ij, theta_ij, which, L, eps):
+    """Procedure 2 (which = "x") / 3 ("y") for one edge, from the paper's formulas in real
+    2-vectors, one edge at a time: the coefficients (of p_ix, p_iy, p_k) of
+    p_iy - p_k = omega (p_ix - p_k), k = j_x or j_y, or of a degenerate equation.
+
+    The paper's theta = arccos(<a, b>/|a||b|) is unsigned; its evident intent (the equation
+    must hold for the true points) needs the signed angle from a = p_k->ix to b = p_k->iy, so
+    the transcription takes atan2(a x b, a . b), whose cosine is the paper's.
+    """
+    import math
+
+    c, s = math.cos(theta_ij), math.sin(theta_ij)
+    axis = (c, s) if which == "x" else (-s, c)  # R_ij [1, 0]^T or R_ij [0, 1]^T
+    p_k = (t_ij[0] + L * axis[0], t_ij[1] + L * axis[1])
+    p_ix, p_iy = (L, 0.0), (0.0, L)
+    a = (p_ix[0] - p_k[0], p_ix[1] - p_k[1])  # p^i_{k,ix}
+    b = (p_iy[0] - p_k[0], p_iy[1] - p_k[1])  # p^i_{k,iy}
+    rho_x, rho_y = math.hypot(*a), math.hypot(*b)
+    if rho_x < eps:  # p_ix = p_k
+        return (1.0, 0.0, -1.0), 1
+    if rho_y < eps:  # p_iy = p_k
+        return (0.0, 1.0, -1.0), 2
+    rho = rho_y / rho_x
+    cos_theta = (a[0] * b[0] + a[1] * b[1]) / (rho_x * rho_y)
+    theta = math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])
+    assert abs(math.cos(theta) - cos_theta) < 1e-12  # the paper's arccos, with a sign
+    omega = complex(rho * math.cos(theta), rho * math.sin(theta))
+    return (-omega, 1.0 + 0j, omega - 1.0), 0
+
+
+@pytest.mark.parametrize("L", [1.0, 2.5])
+def test_edge_equations_match_a_scalar_transcription_of_procedures_2_and_3(L):
+    rng = np.random.default_rng(11)
+    n = 8
+    truth = np.column_stack([rng.normal(0, 3, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    pairs = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 7), (0, 5), (2, 7)]
+    g = graph_from_truth(truth, *np.array(pairs).T, noise_rng=rng)
+    paper = build_edge_equations(g, L, "paper")
+    free = build_edge_equations(g, L, "division_free")
+    A, B = paper.matrix.toarray(), free.matrix.toarray()
+    for e, (i, j) in enumerate(zip(g.i, g.j, strict=True)):
+        t, th = g.measurement[e, :2], g.measurement[e, 2]
+        for row, (which, col_k) in enumerate((("x", 2 * j), ("y", 2 * j + 1))):
+            (c_ix, c_iy, c_k), code = paper_triangle(t, th, which, L, 1e-9)
+            r = 2 * e + row
+            expected = np.zeros(2 * n, dtype=complex)
+            expected[2 * i], expected[2 * i + 1], expected[col_k] = c_ix, c_iy, c_k
+            assert np.allclose(A[r], expected, atol=1e-12)
+            assert paper.degenerate[r] == code
+            # the division-free row is the paper row times -(z_ix - z_k)
+            z_k = complex(*t) + L * np.exp(1j * th) * (1 if which == "x" else 1j)
+            assert np.allclose(B[r], -(L - z_k) * expected, atol=1e-12)
+        # both equations weigh 1 / the mean of the covariance diagonal (the paper's reading)
+        var = np.trace(np.linalg.inv(g.information[e])) / 3
+        assert paper.weight[2 * e] == pytest.approx(1 / var)
+        assert paper.weight[2 * e + 1] == pytest.approx(1 / var)
+
+
+def test_scalar_transcription_degenerate_cases():
+    L = 1.0
+    # j_x on i_x: t + L r = (L, 0) with r = i (theta = pi/2): t = (L, -L)
+    (coef, code) = paper_triangle((L, -L), np.pi / 2, "x", L, 1e-9)
+    assert code == 1 and coef == (1.0, 0.0, -1.0)
+    # j_x on i_y: t + L r = (0, L) with r = 1: t = (-L, L)
+    (coef, code) = paper_triangle((-L, L), 0.0, "x", L, 1e-9)
+    assert code == 2 and coef == (0.0, 1.0, -1.0)
+    g = graph_from_truth(np.array([[0.0, 0.0, 0.0], [-L, L, 0.0], [L, -L, np.pi / 2]]),
+                         np.array([0, 0]), np.array([1, 2]))
+    sys_ = build_edge_equations(g, L, "paper")
+    assert sys_.degenerate.tolist()[0] == 2 and sys_.degenerate.tolist()[2] == 1

@@ -1,15 +1,16 @@
 """Benchmark: every contender in one process on the same input, repeated, with accuracy.
 
 `python -m experiments.bench [--repeats R] [--out FILE.json] [--compare BASELINE.json]
-[--graphs intel manhattan ...] [--orderings] [--scipy] [--no-rss]` runs, per graph (the real
-files intel, manhattan, city10000 by default; `manhattan-N` / `intel-N` generate a graph of N
-poses, seed 0, whose truth then gives `ate_truth`):
+[--graphs intel manhattan ...] [--orderings] [--scipy] [--variants] [--no-rss]` runs, per
+graph (the real files intel, manhattan, city10000 by default; `manhattan-N` / `intel-N`
+generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 
 - the physical reference: the paper preset's equation build, and one CHOLMOD factorization
   (analysis + numeric, CHOLMOD's defaults) of its reduced normal matrix alone, timed apart;
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
-  fill-reducing ordering (`--orderings`) and with SciPy (`--scipy`).
+  fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the
+  Gauss-Newton step or with a second one (`--variants`, the time-budget neighbours).
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
@@ -235,8 +236,17 @@ def bench_graph(
     return out, source
 
 
-def contenders_for(orderings: bool, scipy: bool) -> list[Contender]:
+#: linear-best's neighbours under the time budget (`--variants`)
+VARIANTS = (
+    ("linear-best@linear", {"position_refinement": "linear"}),
+    ("linear-best@gn2", {"gauss_newton_steps": "2"}),
+)
+
+
+def contenders_for(orderings: bool, scipy: bool, variants: bool = False) -> list[Contender]:
     out = [Contender(name, name, {}) for name in CONTENDERS]
+    if variants:
+        out += [Contender(label, "linear-best", dict(o)) for label, o in VARIANTS]
     if orderings and cholmod_available():
         out += [Contender(f"linear-best@{o}", "linear-best", {"ordering": o}) for o in ORDERINGS]
     if scipy:
@@ -248,7 +258,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from threadpoolctl import threadpool_limits
 
     data = Path(args.data)
-    contenders = contenders_for(args.orderings, args.scipy)
+    contenders = contenders_for(args.orderings, args.scipy, args.variants)
     metrics: dict[str, Metric] = {}
     sources = {}
     with threadpool_limits(1):
@@ -275,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--orderings", action="store_true",
                         help="also linear-best with each CHOLMOD ordering")
     parser.add_argument("--scipy", action="store_true", help="also linear-best with SciPy")
+    parser.add_argument("--variants", action="store_true",
+                        help="also linear-best without / with a second Gauss-Newton step")
     parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS child runs")
     parser.add_argument("--out", help="write the result JSON here")
     parser.add_argument("--compare", metavar="BASELINE", help="exit 1 when a ratio regressed")

@@ -3,16 +3,29 @@
 Alignment is the closed-form least-squares fit of positions (Umeyama in complex form): SE(2)
 (rotation + translation) or Sim(2) (with scale). ATE is the RMSE of the aligned positions; the
 rotation error is the RMSE of the wrapped heading differences after the same alignment.
+
+`accuracy_against_optimum` and `accuracy_against_truth` give the figures the harness reports:
+on real graphs f/f* against the best-known optimum (`linslam.optimum`) is the headline and ATE
+is marked unreliable when that optimum is flat; on generated graphs ATE against the truth is
+the headline with f/f_truth beside it. RPE is over 1 and 10 steps of the pose index.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from linslam import se2
+from linslam.cost import graph_cost
+from linslam.errors import InputError
+from linslam.graph import PoseGraph
 from linslam.types import FloatArray
+
+if TYPE_CHECKING:
+    from linslam.optimum import BestKnownOptimum
 
 
 @dataclass(frozen=True)
@@ -82,9 +95,94 @@ def trajectory_error(
 def relative_pose_error(
     poses_est: FloatArray, poses_ref: FloatArray, delta: int = 1
 ) -> tuple[float, float]:
-    """(translation RMSE, rotation RMSE) of relative motions over `delta` steps."""
+    """(translation RMSE, rotation RMSE) of relative motions over `delta` steps (NaN for
+    fewer than delta + 1 poses)."""
+    if delta < 1:
+        raise ValueError(f"delta must be >= 1, got {delta}")
+    if len(poses_est) <= delta:
+        return math.nan, math.nan
     e = se2.between(poses_est[:-delta], poses_est[delta:])
     r = se2.between(poses_ref[:-delta], poses_ref[delta:])
     d = se2.between(r, e)
     trans = float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)))
     return trans, float(np.sqrt(np.mean(d[:, 2] ** 2)))
+
+
+def map_extent(poses: FloatArray) -> float:
+    """Diagonal of the positions' bounding box in their principal axes, metres.
+
+    The principal axes make it independent of how the map is turned.
+    """
+    xy = np.asarray(poses, dtype=np.float64)[:, :2]
+    centred = xy - xy.mean(axis=0)
+    if len(xy) < 2:
+        return 0.0
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    span = np.ptp(centred @ vt.T, axis=0)
+    return float(np.hypot(*span)) if span.size == 2 else float(span.max(initial=0.0))
+
+
+def _ratio(num: float, den: float) -> float:
+    return num / den if den > 0 and math.isfinite(den) else math.nan
+
+
+def _check_shape(poses_est: FloatArray, graph: PoseGraph) -> FloatArray:
+    poses = np.asarray(poses_est, dtype=np.float64)
+    if poses.shape != (graph.n_poses, 3):
+        raise InputError(
+            f"estimate has shape {poses.shape}, the graph {graph.name or ''} has "
+            f"{graph.n_poses} poses"
+        )
+    return poses
+
+
+def _against(poses_est: FloatArray, poses_ref: FloatArray) -> dict[str, float]:
+    err = trajectory_error(poses_est, poses_ref)
+    rpe_1, rpe_1_rot = relative_pose_error(poses_est, poses_ref, 1)
+    rpe_10, rpe_10_rot = relative_pose_error(poses_est, poses_ref, 10)
+    return {
+        "ate_rmse": err.ate_rmse,
+        "ate_max": err.ate_max,
+        "rot_rmse": err.rot_rmse,
+        "rpe_1": rpe_1,
+        "rpe_1_rot": rpe_1_rot,
+        "rpe_10": rpe_10,
+        "rpe_10_rot": rpe_10_rot,
+    }
+
+
+def accuracy_against_optimum(
+    poses_est: FloatArray, graph: PoseGraph, optimum: BestKnownOptimum
+) -> dict[str, Any]:
+    """f, f* and f/f*, and ATE / rotation RMSE (SE(2)-aligned) and RPE (1 and 10 steps; m, rad)
+    against the best-known optimum; `flat_optimum` says the ATE is unreliable there."""
+    poses = _check_shape(poses_est, graph)
+    f = graph_cost(graph, poses)
+    return {
+        "f": f,
+        "f_star": optimum.f_star,
+        "f_ratio": _ratio(f, optimum.f_star),
+        "optimum_start": optimum.start,
+        **_against(poses, optimum.poses),
+        "flat_optimum": optimum.flat,
+        "extent": optimum.extent,
+    }
+
+
+def accuracy_against_truth(poses_est: FloatArray, graph: PoseGraph) -> dict[str, Any]:
+    """ATE / rotation RMSE (SE(2)-aligned), RPE (1 and 10 steps), Sim(2) ATE and scale error
+    against `graph.truth`, with f, f_truth = the cost of the truth and f / f_truth."""
+    if graph.truth is None:
+        raise InputError(f"graph {graph.name or ''} has no truth to measure against")
+    poses = _check_shape(poses_est, graph)
+    f = graph_cost(graph, poses)
+    f_truth = graph_cost(graph, graph.truth)
+    sim = trajectory_error(poses, graph.truth, with_scale=True)
+    return {
+        **_against(poses, graph.truth),
+        "ate_rmse_sim2": sim.ate_rmse,
+        "scale_error": abs(sim.scale - 1.0),
+        "f": f,
+        "f_truth": f_truth,
+        "f_ratio_truth": _ratio(f, f_truth),
+    }

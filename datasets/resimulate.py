@@ -1,17 +1,16 @@
 """Re-simulation of a real graph: its optimum as ground truth, fresh noise on its own edge set.
 
 Experiments get the real topology (which poses are joined, the real information matrices) with
-a known truth. The truth is the maximum-likelihood optimum of the real graph, computed with
-GTSAM Levenberg-Marquardt (`gtsam-lm` from `linslam.methods`, run to tight tolerances) unless
-the caller passes it. Each edge's new error is drawn with covariance `inverse(information)` of
-that edge (`datasets.noise.draw_with_scale`), so the graph's own information is exactly the
-information of the new noise; with Student-t noise the information is rescaled by
-(dof - 2) / dof to match (see `datasets.noise`).
+a known truth. The truth is the best-known maximum-likelihood optimum of the real graph
+(`linslam.optimum.best_known_optimum`: GTSAM LM to tight tolerances from several starts, the
+lowest cost wins, cached on disk) unless the caller passes it. Each edge's new error is drawn
+with covariance `inverse(information)` of that edge (`datasets.noise.draw_with_scale`), so the
+graph's own information is exactly the information of the new noise; with Student-t noise the
+information is rescaled by (dof - 2) / dof to match (see `datasets.noise`).
 """
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -23,39 +22,18 @@ from linslam import se2
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 
-#: the solver settings of the reference optimum (GTSAM LM, tight tolerances)
-OPTIMUM_METHOD = "gtsam-lm"
-OPTIMUM_OVERRIDES = {
-    "relative_error_tol": "1e-12",
-    "absolute_error_tol": "1e-12",
-    "max_iterations": "500",
-    "use_gps": "false",
-}
-
 _OPTIMA: dict[str, FloatArray] = {}
 
 
-def _fingerprint(graph: PoseGraph) -> str:
-    h = hashlib.sha256()
-    for arr in (graph.i, graph.j, graph.measurement, graph.information):
-        h.update(np.ascontiguousarray(arr).tobytes())
-    return f"{graph.n_poses}:{h.hexdigest()}"
-
-
 def reference_optimum(graph: PoseGraph) -> FloatArray:
-    """The graph's optimum (n, 3) by GTSAM LM (cached per graph for the process's lifetime)."""
-    from linslam.methods import get_method
+    """The graph's best-known optimum (n, 3) (`linslam.optimum.best_known_optimum`, read from
+    the user's cache folder when it holds it; kept for the process's lifetime)."""
+    from linslam.optimum import best_known_optimum, graph_hash
 
-    key = _fingerprint(graph)
-    if key in _OPTIMA:
-        return _OPTIMA[key].copy()
-    method = get_method(OPTIMUM_METHOD)
-    estimate = method.solve(graph, method.config(OPTIMUM_OVERRIDES))
-    if estimate.status == "failed" or not np.all(np.isfinite(estimate.poses)):
-        raise InputError(f"resimulate: {OPTIMUM_METHOD} failed on {graph.name}: {estimate.message}")
-    poses = np.asarray(estimate.poses, dtype=np.float64)
-    _OPTIMA[key] = poses.copy()
-    return poses
+    key = graph_hash(graph)
+    if key not in _OPTIMA:
+        _OPTIMA[key] = best_known_optimum(graph).poses.copy()
+    return _OPTIMA[key].copy()
 
 
 def resimulate(

@@ -82,6 +82,9 @@ class OptimumConfig:
     lambda_upper_bound: float = 1e10
     """LM gives up raising its damping past this (GTSAM's default 1e5 stops some runs from
     poor starts early)."""
+    tie_tolerance: float = 1e-9
+    """Final costs within this fraction of the lowest are one minimum reached by round-off
+    apart; the earliest such start is the winner (so `start` says which start is enough)."""
     flat_cost_tolerance: float = 1e-3
     """Minima whose cost is within this fraction of f* count as agreeing in cost (0.1 %)."""
     flat_ate_fraction: float = 0.01
@@ -95,8 +98,8 @@ class OptimumConfig:
             raise InputError(f"OptimumConfig.starts repeats a name: {self.starts}")
         if self.max_iterations < 1:
             raise InputError(f"OptimumConfig.max_iterations must be >= 1: {self.max_iterations}")
-        for name in ("relative_error_tol", "absolute_error_tol", "flat_cost_tolerance",
-                     "flat_ate_fraction"):
+        for name in ("relative_error_tol", "absolute_error_tol", "tie_tolerance",
+                     "flat_cost_tolerance", "flat_ate_fraction"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise InputError(f"OptimumConfig.{name} must be finite and >= 0: {v!r}")
@@ -122,7 +125,8 @@ class BestKnownOptimum:
     poses: FloatArray
     """The best minimum (n, 3), anchor pose at the origin."""
     f_star: float
-    """Its edge cost (`linslam.cost.graph_cost`): the best-known f*."""
+    """Its edge cost (`linslam.cost.graph_cost`): the best-known f* (the lowest final cost,
+    or one within `tie_tolerance` of it reached by an earlier start)."""
     start: str
     """Name of the start whose LM run reached f*."""
     start_costs: dict[str, float]
@@ -226,7 +230,10 @@ def start_poses(graph: PoseGraph, name: str) -> FloatArray:
     from linslam.methods import get_method
 
     method = get_method(name)
-    est = method.solve(graph, method.config())
+    with warnings.catch_warnings():
+        # a start's own caveats (LAGO diagonalising the noise, ...) say nothing about the optimum
+        warnings.simplefilter("ignore")
+        est = method.solve(graph, method.config())
     if est.status == "failed":
         raise SolverError(f"{name} failed: {est.message}")
     return est.poses
@@ -327,7 +334,9 @@ def compute_optimum(graph: PoseGraph, config: OptimumConfig | None = None) -> Be
         detail = "; ".join(f"{k}: {v}" for k, v in runs.errors.items())
         raise SolverError(f"best-known optimum of {graph.name or 'the graph'}: every start "
                           f"failed ({detail})")
-    best = min(runs.costs, key=lambda k: runs.costs[k])  # first of equal costs: start order
+    lowest = min(runs.costs.values())
+    tied = lowest + config.tie_tolerance * abs(lowest)
+    best = next(k for k, c in runs.costs.items() if c <= tied)  # runs.costs is in start order
     poses = _gauge(runs.poses[best], graph.anchor)
     start_ate = {k: trajectory_error(p, poses).ate_rmse for k, p in runs.poses.items()}
     start_ate[best] = 0.0

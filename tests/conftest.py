@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -16,3 +18,15 @@ def shared_data() -> Path:
     if not (d / "intel.g2o").exists():
         pytest.skip(f"real data sets not found in {d} (set LINSLAM_DATA)")
     return d
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _tmp_optimum_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Best-known optima (`linslam.optimum`) cached in a temporary folder, not the user's."""
+    before = os.environ.get("LINSLAM_CACHE")
+    os.environ["LINSLAM_CACHE"] = str(tmp_path_factory.mktemp("linslam-cache"))
+    yield
+    if before is None:
+        os.environ.pop("LINSLAM_CACHE", None)
+    else:
+        os.environ["LINSLAM_CACHE"] = before

@@ -53,8 +53,11 @@ def test_lowest_cost_start_wins_and_every_start_is_recorded(trap_graph, trap_opt
     starts = OptimumConfig().starts
     assert set(opt.start_costs) | set(opt.start_errors) == set(starts)
     assert not opt.start_errors
-    assert opt.start == min(opt.start_costs, key=lambda k: opt.start_costs[k])
-    assert opt.f_star == pytest.approx(min(opt.start_costs.values()), rel=1e-12)
+    lowest = min(opt.start_costs.values())
+    # the winner is the first start (in config order) that reached the lowest cost
+    tied = [k for k in starts if opt.start_costs[k] <= lowest * (1 + 1e-9)]
+    assert opt.start == tied[0]
+    assert opt.f_star == pytest.approx(lowest, rel=1e-9)
     assert opt.f_star == pytest.approx(graph_cost(trap_graph, opt.poses), rel=1e-12)
     # the trap: LM from the spanning tree (what gtsam-lm does) stops in a worse minimum
     assert opt.start_costs["spanning-tree"] > 2.0 * opt.f_star

@@ -223,3 +223,35 @@ def test_optimum_record_fields():
     fields = set(BestKnownOptimum.__dataclass_fields__)
     assert {"poses", "f_star", "start", "start_costs", "start_ate", "flat", "extent",
             "graph_hash", "gtsam_version"} <= fields
+
+
+def test_unwritable_cache_folder_only_costs_the_caching(small_graph, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.warns(UserWarning, match="could not cache"):
+        opt = best_known_optimum(small_graph, CHEAP, cache_dir=blocker / "optima")
+    assert opt.start in opt.start_costs and not opt.from_cache
+
+
+def test_intels_best_known_optimum_is_its_known_optimum(shared_data):
+    """DESIGN.md: GTSAM's optimum of intel.g2o is 22.502, and every start reaches it."""
+    from datasets.registry import load
+
+    intel = load("intel", shared_data)
+    opt = best_known_optimum(intel, cache_dir=False)
+    assert opt.f_star == pytest.approx(22.502, abs=1e-3)
+    assert not opt.start_errors and not opt.flat
+    assert opt.start == "spanning-tree"  # ties within round-off go to the first start
+    for name, cost in opt.start_costs.items():
+        assert cost == pytest.approx(opt.f_star, rel=1e-9), name
+        assert opt.start_ate[name] < 1e-5, name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "f_star"), [("manhattan", 1774.5), ("city10000", 255.99)])
+def test_real_graphs_best_known_optimum(shared_data, name, f_star):
+    from datasets.registry import load
+
+    opt = best_known_optimum(load(name, shared_data), cache_dir=False)
+    assert opt.f_star == pytest.approx(f_star, abs=0.05)
+    assert not opt.start_errors and not opt.flat

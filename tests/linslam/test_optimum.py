@@ -255,3 +255,21 @@ def test_real_graphs_best_known_optimum(shared_data, name, f_star):
     opt = best_known_optimum(load(name, shared_data), cache_dir=False)
     assert opt.f_star == pytest.approx(f_star, abs=0.05)
     assert not opt.start_errors and not opt.flat
+
+
+@pytest.mark.parametrize("name", ["spanning-tree", "odometry", "bfs-tree"])
+def test_constructed_starts_recover_noise_free_poses_exactly(name):
+    g = generate("intel", n=120, seed=4)
+    exact = g.replace(measurement=se2.between(g.truth[g.i], g.truth[g.j]))
+    poses = optimum_mod.start_poses(exact, name)
+    # composing exact measurements along any tree gives the truth up to a rigid motion
+    moved = se2.compose(se2.between(poses[0], exact.truth[0]), poses)
+    np.testing.assert_allclose(moved[:, :2], exact.truth[:, :2], atol=1e-9)
+    np.testing.assert_allclose(se2.wrap_angle(moved[:, 2] - exact.truth[:, 2]), 0.0, atol=1e-9)
+
+
+def test_bfs_tree_start_escapes_the_spanning_tree_trap(trap_optimum):
+    # measured: on this graph the breadth-first tree's start reaches the best minimum
+    opt = trap_optimum
+    assert opt.start_costs["bfs-tree"] == pytest.approx(opt.f_star, rel=1e-9)
+    assert opt.start == "bfs-tree"  # the first start (in config order) to reach it

@@ -86,8 +86,8 @@ class OptimumConfig:
     max_iterations: int = 1000
     """Most LM iterations per start."""
     lambda_upper_bound: float = 1e10
-    """LM gives up raising its damping past this (GTSAM's default 1e5 stops some runs from
-    poor starts early)."""
+    """LM gives up when its damping would exceed this (GTSAM's default is 1e5; a higher bound
+    lets a run keep trying smaller steps before it stops)."""
     tie_tolerance: float = 1e-9
     """Final costs within this fraction of the lowest are one minimum reached by round-off
     apart; the earliest such start is the winner (so `start` says which start is enough)."""

@@ -16,8 +16,8 @@ Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
 the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl) while timing.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
-(`linslam.optimum.best_known_optimum` when available, else GTSAM LM's minimum from the
-file's start; `meta.optimum` says which), ATE against that optimum and, on generated graphs,
+(`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
+start that reached it), ATE against that optimum and, on generated graphs,
 against the truth. Peak RSS is measured per contender in a fresh child process
 (`--no-rss` skips it). The contract (key names, units, directions, `--compare`) is
 `experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by more than 20 %.
@@ -61,6 +61,7 @@ from linslam.linear.equations import build_edge_equations
 from linslam.linear.sparse_solve import cholmod_available, normal_matrix, unit_diagonal
 from linslam.methods import get_method
 from linslam.metrics import trajectory_error
+from linslam.optimum import best_known_optimum
 
 REAL_GRAPHS = ("intel", "manhattan", "city10000")
 CONTENDERS = ("linear-paper", "linear-best", "lago", "fastsync", "gtsam-lm")
@@ -90,17 +91,9 @@ def load_graph(name: str, data: Path) -> PoseGraph:
 
 
 def reference_optimum(graph: PoseGraph) -> tuple[np.ndarray, float, str]:
-    """(poses, f*, source) of the best-known optimum."""
-    try:
-        from linslam.optimum import best_known_optimum  # type: ignore[import-not-found]
-    except ImportError:
-        best_known_optimum = None
-    if best_known_optimum is not None:
-        opt = best_known_optimum(graph)
-        return np.asarray(opt.poses), float(opt.f_star), "linslam.optimum.best_known_optimum"
-    lm = get_method("gtsam-lm")
-    est = lm.solve(graph, lm.config())
-    return est.poses, float(graph_cost(graph, est.poses)), "gtsam-lm from the file's start"
+    """(poses, f*, source) of the best-known optimum (`linslam.optimum`, disk-cached)."""
+    opt = best_known_optimum(graph)
+    return np.asarray(opt.poses), float(opt.f_star), f"best_known_optimum (start {opt.start})"
 
 
 def physical_reference(graph: PoseGraph, repeats: int) -> dict[str, float]:

@@ -278,3 +278,24 @@ def test_inhomogeneous_equations_give_an_affine_solution_in_rho():
         x, *_ = np.linalg.lstsq(sw[:, None] * A[:, keep], sw * b, rcond=None)
         v = sol.virtual0 + rho * sol.virtual1
         assert np.abs(v[keep] - x).max() <= 1e-9 * np.abs(x).max()
+
+
+def test_a_second_gauss_newton_step_never_raises_the_cost():
+    rng = np.random.default_rng(21)
+    g = tree_with_chords(40, 30, rng, noise_rng=rng)
+    one = solve_linear(g, dataclasses.replace(best_preset(), gauss_newton_steps=1))
+    two = solve_linear(g, dataclasses.replace(best_preset(), gauss_newton_steps=2))
+    assert two.cost <= one.cost
+    assert two.diagnostics["gn_cost_after"] == pytest.approx(two.cost, rel=1e-9)
+    assert len(two.diagnostics["gn_steps"]) == two.iterations
+    with pytest.raises(ValueError, match="gauss_newton_steps"):
+        dataclasses.replace(best_preset(), gauss_newton_steps=0)
+
+
+@pytest.mark.parametrize("ordering", ["auto", "amd", "metis", "natural"])
+def test_orderings_give_the_same_estimate(ordering):
+    rng = np.random.default_rng(22)
+    g = tree_with_chords(40, 30, rng, noise_rng=rng)
+    ref = solve_linear(g, dataclasses.replace(best_preset(), solver="scipy"))
+    est = solve_linear(g, dataclasses.replace(best_preset(), ordering=ordering))
+    assert np.allclose(est.poses, ref.poses, atol=1e-8)

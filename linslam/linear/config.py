@@ -119,7 +119,8 @@ def best_preset() -> LinearConfig:
     (30, 100, 300, 1000) x edge_variance ("paper", "propagated") x refinement ("linear"; one
     Gauss-Newton step; two), division-free equations, J1 + J2, SVD rotations; the earlier sweep
     (experiments/results/sweep_linear.csv.gz) had already ruled out L <= 10 and the paper form
-    with refinement.
+    with refinement. Record: `python -m experiments.choose_linear_best`
+    (experiments/results/choose_linear_best.json).
 
     Figures (f/f* on intel / manhattan / city10000; generated: geometric mean and worst f/f*,
     geometric mean of ATE / ATE(optimum) against the truth):

@@ -13,9 +13,17 @@
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
 6. refinement (beyond the paper): optional second linear solve, optional Gauss-Newton step.
 
+GPS (paper section 4.2, Procedure 8; `linslam.linear.gps`): the fixes' equations on node
+positions are substituted onto the virtual points and stacked with the edge equations in step
+1, and the same rows enter every refinement. With absolute GPS equations (`gps_mode`
+"absolute" or "both", beyond the paper) the system is non-homogeneous and fixes gauge and scale
+by itself: no anchor is fixed (all 2n virtual points are unknowns) and there is no rho.
+
 The output is put in the graph's frame: the anchor gets the pose the file gives it
-(`graph.initial[anchor]`), or the identity when the file has no poses. Registered as `linear`
-(the paper preset), `linear-paper` and `linear-best`.
+(`graph.initial[anchor]`), or the identity when the file has no poses. With GPS the estimate
+in the GPS planar frame is `diagnostics["poses_gps"]` (directly for absolute equations, through
+the similarity fitted to the fixes for triangles), the frame named by `diagnostics["gps_frame"]`.
+Registered as `linear` (the paper preset), `linear-paper` and `linear-best`.
 """
 
 from __future__ import annotations
@@ -41,6 +49,14 @@ from linslam.linear.equations import (
     build_edge_equations,
     node_positions,
     stack,
+)
+from linslam.linear.gps import (
+    GpsEquations,
+    apply_similarity,
+    gps_equations,
+    scale_from_distances,
+    similarity_to_fixes,
+    weight_calibration,
 )
 from linslam.linear.refine import gauss_newton_step, refine_positions_linear
 from linslam.linear.rotations import rotations_direct, rotations_svd
@@ -107,6 +123,23 @@ def solve_anchored(
     return AnchoredSolution(v0, v1, fact, t1 - t0, time.perf_counter() - t1)
 
 
+def solve_free(system: EquationSystem, solver: Solver = "auto") -> AnchoredSolution:
+    """Weighted least squares on all 2n virtual points, nothing fixed: for non-homogeneous
+    systems whose constant terms fix the gauge (absolute GPS equations). v = v0, v1 = 0."""
+    t0 = time.perf_counter()
+    A = sp.csc_matrix(system.matrix)
+    M = normal_matrix(A, system.weight)
+    fact = factorize(M, solver, "linear: the virtual-point system with absolute GPS equations")
+    t1 = time.perf_counter()
+    AhW = A.conj().T @ sp.diags(system.weight)
+    x = np.asarray(fact.solve(np.asarray(AhW @ system.rhs)))
+    x = x + np.asarray(fact.solve(np.asarray(AhW @ (system.rhs - A @ x))))
+    if not np.all(np.isfinite(x)):
+        raise SolverError("linear: the virtual-point solve produced non-finite values")
+    v1 = np.zeros(system.n_virtual, dtype=np.complex128)
+    return AnchoredSolution(x, v1, fact, t1 - t0, time.perf_counter() - t1)
+
+
 @dataclass(frozen=True)
 class VirtualStage:
     """Steps 1-3 (build, factorize, solve): everything that depends only on the equations."""
@@ -117,10 +150,23 @@ class VirtualStage:
     system: EquationSystem
     solution: AnchoredSolution
     build_s: float
+    gps: GpsEquations | None = None
+    """The GPS equations stacked into `system` (None: the graph has no fixes)."""
+    gps_calibration: float | None = None
+    """The factor applied to the GPS rows' weights in `system` (`gps.weight_calibration`)."""
+
+    @property
+    def free(self) -> bool:
+        """True when absolute GPS equations fix the gauge (no anchor, no rho)."""
+        return self.gps is not None and self.gps.rows is not None and self.gps.absolute
 
 
 #: the config fields a `VirtualStage` depends on
-STAGE_FIELDS = ("axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "anchor")
+STAGE_FIELDS = (
+    "axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "anchor",
+    "gps_mode", "gps_adjacent", "delta_req", "f_max", "p_thres", "gps_eps_thres",
+    "gps_weighting", "gps_projection", "gps_seed",
+)
 
 
 def solve_virtual(
@@ -133,11 +179,19 @@ def solve_virtual(
     system = build_edge_equations(
         graph, config.axis_length, config.equation_form, config.eps_thres, config.edge_variance
     )
+    gps = gps_equations(graph, config) if graph.gps is not None else None
+    calibration = None
+    if gps is not None and gps.rows is not None:
+        calibration = weight_calibration(graph, config, system)
+        system = stack(system, gps.rows.virtual(calibration))
     if extra is not None:
         system = stack(system, extra)
     build_s = time.perf_counter() - t
-    sol = solve_anchored(system, anchor, config.axis_length, config.solver)
-    return VirtualStage(config, anchor, system, sol, build_s)
+    if gps is not None and gps.rows is not None and gps.absolute:
+        sol = solve_free(system, config.solver)
+    else:
+        sol = solve_anchored(system, anchor, config.axis_length, config.solver)
+    return VirtualStage(config, anchor, system, sol, build_s, gps, calibration)
 
 
 def solve_linear(
@@ -165,10 +219,30 @@ def finish_linear(
     L = config.axis_length
     phases = {"build": stage.build_s, "factorize": sol.factorize_s, "solve": sol.solve_s}
 
+    gps = stage.gps
+    rows = gps.rows if gps is not None else None
+    fixed_anchor: int | None = None if stage.free else anchor
     t = time.perf_counter()
-    J = scale_polynomial(graph, sol.virtual0, sol.virtual1, L, config.scale_terms)
-    choice = choose_scale(J)
-    virtual = sol.virtual0 + choice.rho * sol.virtual1
+    scale_diag: dict = {}
+    if stage.free:
+        rho, scale_message = 1.0, "gauge and scale fixed by absolute GPS equations"
+    else:
+        J = scale_polynomial(graph, sol.virtual0, sol.virtual1, L, config.scale_terms)
+        choice = choose_scale(J)
+        rho, scale_message = choice.rho, choice.message
+        scale_diag = dict(
+            scale_coefficients=choice.coefficients.tolist(),
+            scale_roots=[[float(z.real), float(z.imag)] for z in choice.roots],
+            scale_roots_real=choice.is_real.tolist(),
+            scale_J_at_roots=choice.J_at_roots.tolist(),
+            scale_J2_at_roots=choice.second_derivative.tolist(),
+        )
+        if config.scale_from_gps and rows is not None and gps is not None:
+            rho_gps = scale_from_distances(gps, node_positions(sol.virtual1))
+            if rho_gps is not None and rho_gps > 0:  # beyond the paper
+                scale_diag["rho_procedure7"] = rho
+                rho, scale_message = rho_gps, "rho fitted to the GPS distances (scale_from_gps)"
+    virtual = sol.virtual0 + rho * sol.virtual1
     virtual_x, virtual_y = virtual[0::2], virtual[1::2]
     positions = node_positions(virtual)
     phases["scale"] = time.perf_counter() - t
@@ -183,16 +257,18 @@ def finish_linear(
     t = time.perf_counter()
     diagnostics: dict = {}
     iterations = 0
-    message = f"rho = {choice.rho:.6g} ({choice.message})"
-    gps_unused = stage.system.matrix.shape[0] == 2 * graph.n_edges
-    if graph.gps is not None and len(graph.gps) and gps_unused:
-        # GPS triangles (paper section 4.2) arrive with the GPS issue; say so, never silently
-        message += f"; {len(graph.gps)} GPS fixes not used (no GPS equations yet)"
+    message = f"rho = {rho:.6g} ({scale_message})"
+    if gps is not None:
+        message += "; " + gps.summary()
     if config.position_refinement in ("linear", "gauss-newton"):
-        positions = refine_positions_linear(graph, theta, anchor, positions[anchor], config.solver)
+        positions = refine_positions_linear(
+            graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows
+        )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
-        poses, before, after, alpha = gauss_newton_step(graph, poses, anchor, config.solver)
+        poses, before, after, alpha = gauss_newton_step(
+            graph, poses, fixed_anchor, config.solver, extra=rows
+        )
         accepted = alpha > 0
         iterations = 1
         diagnostics.update(
@@ -202,6 +278,17 @@ def finish_linear(
         message += f" (cost {before:.6g} -> {after:.6g})"
     phases["refinement"] = time.perf_counter() - t
 
+    if gps is not None:
+        diagnostics.update(gps.diagnostics(), gps_weight_calibration=stage.gps_calibration)
+        if rows is not None and gps.fixes is not None:
+            if stage.free:
+                poses_gps = poses.copy()
+            else:
+                a, b = similarity_to_fixes(poses[:, 0] + 1j * poses[:, 1], gps.fixes)
+                poses_gps = apply_similarity(poses, a, b)
+                diagnostics["gps_similarity"] = [abs(a), float(np.angle(a)), b.real, b.imag]
+            diagnostics["poses_gps"] = poses_gps
+            diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
     poses = to_graph_frame(graph, poses, anchor)
     r = system.matrix @ virtual - system.rhs
     diagnostics.update(
@@ -209,13 +296,9 @@ def finish_linear(
         anchor=anchor,
         solver=sol.factorization.backend,
         min_pivot=sol.factorization.min_pivot,
-        rho=choice.rho,
-        scale_message=choice.message,
-        scale_coefficients=choice.coefficients.tolist(),
-        scale_roots=[[float(z.real), float(z.imag)] for z in choice.roots],
-        scale_roots_real=choice.is_real.tolist(),
-        scale_J_at_roots=choice.J_at_roots.tolist(),
-        scale_J2_at_roots=choice.second_derivative.tolist(),
+        rho=rho,
+        scale_message=scale_message,
+        **scale_diag,
         n_equations=system.n_equations,
         n_degenerate=int(np.count_nonzero(system.degenerate)),
         n_degenerate_x=int(np.count_nonzero(system.degenerate == COINCIDES_X)),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
@@ -16,6 +16,9 @@ ScaleTerms = Literal["J1+J2", "J1", "J2"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
+GpsMode = Literal["triangles", "absolute", "both", "none"]
+GpsWeighting = Literal["paper", "per-fix"]
+GpsProjection = Literal["local", "utm"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,58 @@ class LinearConfig:
     """Pose (0-based index) whose frame fixes the gauge: p_a = 0, p_ax = L rho, p_ay = i L rho.
     None means the graph's anchor (its first FIXed pose, else pose 0)."""
 
+    gps_mode: GpsMode = "triangles"
+    """How the graph's GPS fixes enter (see `linslam.linear.gps`). "triangles" (the paper,
+    section 4.2): similarity-triangle equations on node positions (Procedures 5, 6), which fix
+    the map's shape only; gauge and scale still come from the anchor and Procedure 7.
+    "absolute" (beyond the paper): each fix is the linear equation p_g = z_g in the GPS planar
+    frame, weight 1/sigma_g^2; non-homogeneous, so it fixes gauge and scale: no anchor, no rho.
+    "both": triangles and absolute equations. "none": the fixes are ignored. Every later stage
+    (position solve, Gauss-Newton step) includes the same equations. Default: the paper's."""
+
+    gps_adjacent: bool = True
+    """Add Procedure 5's triangles of consecutive fixes (the paper builds both kinds)."""
+
+    delta_req: int = 100
+    """Delta_req of Procedure 6: the number of cross-node triangles wanted (0: none). The paper
+    gives no value; 100 triangles over a few hundred fixes tie the whole map together at a
+    negligible cost (one sparse row each)."""
+
+    f_max: int = 100_000
+    """f_max of Procedure 6: the most random triples drawn. The paper gives no value; with
+    p_thres = 2 a random triple of fixes spread over a map is accepted in roughly one draw of
+    ten, so 1000 draws per wanted triangle is a wide margin that still costs milliseconds."""
+
+    p_thres: float = 2.0
+    """p_thres (called k_thres in Procedure 6's input line) of Procedure 6: a triangle is kept
+    when its longest side is less than p_thres times its shortest (> 1). The paper gives no
+    value; 2 keeps well-shaped triangles (a skinny one defines its shape poorly)."""
+
+    gps_eps_thres: float = 1e-3
+    """epsilon_thres of Procedures 5 and 6, metres: two fixes closer than this count as the same
+    point and their triplet is skipped. Default 1 mm: distinct to any receiver; larger values
+    (a few sigma) drop triangles whose shape is mostly noise."""
+
+    gps_weighting: GpsWeighting = "paper"
+    """Variance of a triangle equation. "paper": Sigma_3 of section 4.3, sigma_ij^2 + sigma_ik^2
+    for the two GPS translations at the apex i (sigma_ij^2 = sigma_i^2 + sigma_j^2, our
+    reading). "per-fix" (beyond the paper): each fix's own sigma propagated to first order,
+    sigma_k^2 + |w|^2 sigma_j^2 + |1 - w|^2 sigma_i^2."""
+
+    gps_projection: GpsProjection = "local"
+    """Planar frame of the fixes: "local", a transverse Mercator centred at the first fix (scale 1
+    there, continuous across UTM zone boundaries), or "utm", the UTM zone of the first fix (the
+    paper's option; its scale factor 0.9996-1.001 shows in absolute equations)."""
+
+    scale_from_gps: bool = False
+    """Beyond the paper: with "triangles", take rho from the GPS (least squares between the
+    estimate's distances and the WGS84 geodesic distances of the fixes that form the triangles'
+    sides and of consecutive fixes) instead of Procedure 7's J(rho). Ignored with absolute
+    equations (they fix the scale themselves)."""
+
+    gps_seed: int = 0
+    """Seed of Procedure 6's random draws (the same seed gives the same triangles)."""
+
     def __post_init__(self) -> None:
         if not self.axis_length > 0:
             raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
@@ -83,6 +138,18 @@ class LinearConfig:
             raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
         if self.anchor is not None and self.anchor < 0:
             raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
+        if self.delta_req < 0 or self.f_max < 0:
+            raise ValueError(f"delta_req and f_max must be >= 0, got {self.delta_req}, "
+                             f"{self.f_max}")
+        if not self.p_thres > 1:
+            raise ValueError(f"p_thres must be > 1, got {self.p_thres!r}")
+        if not self.gps_eps_thres >= 0:
+            raise ValueError(f"gps_eps_thres must be >= 0, got {self.gps_eps_thres!r}")
+        for name, options in (("gps_mode", GpsMode), ("gps_weighting", GpsWeighting),
+                              ("gps_projection", GpsProjection)):
+            if getattr(self, name) not in get_args(options):
+                raise ValueError(f"{name} must be one of {', '.join(get_args(options))}, "
+                                 f"got {getattr(self, name)!r}")
 
 
 def paper_preset() -> LinearConfig:

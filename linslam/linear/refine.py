@@ -16,9 +16,15 @@ with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective
 decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
 assemble their normal matrices from per-edge blocks with one vectorised COO construction.
+
+Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
+added to the normal equations and, for the Gauss-Newton step, to the objective; with an
+absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothing held fixed).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,6 +34,9 @@ from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize
 from linslam.types import ComplexArray, FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from linslam.linear.gps import PositionRows
 
 
 def rotation_matrices(theta: FloatArray) -> FloatArray:
@@ -76,12 +85,13 @@ def assemble_normal(
 
 
 def solve_fixed(
-    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int, solver: Solver, what: str
+    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int | None, solver: Solver, what: str
 ) -> FloatArray:
-    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero."""
+    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero (None: none)."""
     size = H.shape[0]
     keep = np.ones(size, dtype=bool)
-    keep[k * fixed : k * fixed + k] = False
+    if fixed is not None:
+        keep[k * fixed : k * fixed + k] = False
     H_free = H[keep][:, keep]
     x = np.zeros(size)
     x[keep] = -factorize(H_free, solver, what).solve(g[keep])
@@ -91,11 +101,13 @@ def solve_fixed(
 def refine_positions_linear(
     graph: PoseGraph,
     theta: FloatArray,
-    anchor: int,
+    anchor: int | None,
     anchor_position: complex,
     solver: Solver = "auto",
+    extra: PositionRows | None = None,
 ) -> ComplexArray:
-    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
+    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
+    `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
     n = graph.n_poses
     z = graph.measurement
     info = graph.information
@@ -108,6 +120,9 @@ def refine_positions_linear(
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
     H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
+    if extra is not None:
+        dH, dg = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
+        H, g = H + dH, g + dg
     step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
     return anchor_position + step[0::2] + 1j * step[1::2]
 
@@ -130,7 +145,11 @@ def right_jacobian(xi: FloatArray) -> FloatArray:
 
 
 def gauss_newton_delta(
-    graph: PoseGraph, poses: FloatArray, anchor: int, solver: Solver = "auto"
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int | None,
+    solver: Solver = "auto",
+    extra: PositionRows | None = None,
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
@@ -138,15 +157,19 @@ def gauss_newton_delta(
     Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
     H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
+    if extra is not None:
+        dH, dg = extra.pose_normal(poses)
+        H, g = H + dH, g + dg
     return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
 
 
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
     halvings: int = 10,
+    extra: PositionRows | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
@@ -154,12 +177,17 @@ def gauss_newton_step(
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
     poses are returned unchanged with step length 0.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver)
-    before = graph_cost(graph, poses)
+    delta = gauss_newton_delta(graph, poses, anchor, solver, extra)
+
+    def cost(T: FloatArray) -> float:
+        c = graph_cost(graph, T)
+        return c if extra is None else c + extra.cost(T[:, 0] + 1j * T[:, 1])
+
+    before = cost(poses)
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))
-        after = graph_cost(graph, new)
+        after = cost(new)
         if after < before:
             return new, before, after, alpha
         alpha *= 0.5

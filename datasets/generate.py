@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from datasets.assemble import FloatArray, streams
-from datasets.gps import GpsConfig, attach_gps
+from datasets.gps import GpsConfig, GpsError, attach_gps
 from datasets.intel_like import IntelConfig, generate_intel
 from datasets.manhattan import ManhattanConfig, generate_manhattan
 from datasets.noise import NoiseModel
@@ -80,6 +80,12 @@ class GenerateConfig:
     """Latitude of the world origin, degrees."""
     gps_origin_lon: float = HANGZHOU[1]
     """Longitude of the world origin, degrees."""
+    gps_error: GpsError = "white"
+    """GPS error model: "white" or "gauss-markov" (a time-correlated bias, `datasets.gps`)."""
+    gps_bias_sigma: float = 2.0
+    """Standard deviation of the Gauss-Markov bias per axis, metres."""
+    gps_tau: float = 60.0
+    """Time constant of the Gauss-Markov bias, seconds (pose k at k / keyframe_hz)."""
     outliers: float | None = None
     """Outlier ratio (false loop closures per loop closure, see outlier_ratio_of)."""
     outlier_count: int | None = None
@@ -132,6 +138,9 @@ class GenerateConfig:
             multipath_m=self.gps_multipath_m,
             origin_lat=self.gps_origin_lat,
             origin_lon=self.gps_origin_lon,
+            error=self.gps_error,
+            bias_sigma_m=self.gps_bias_sigma,
+            tau_s=self.gps_tau,
         )
 
     def outlier_config(self) -> OutlierConfig | None:

@@ -169,5 +169,5 @@ def heading_degrees(north_angle: ArrayLike, yaw: ArrayLike) -> FloatArray:
     """Compass heading in degrees clockwise from true north, in [0, 360), of a pose whose yaw
     (radians, counter-clockwise from planar +x) is `yaw`, where true north points at
     `north_angle` (`_Planar.north_angle`)."""
-    h = np.degrees(np.asarray(north_angle, float) - np.asarray(yaw, float))
-    return np.asarray(np.mod(h, 360.0), float)
+    h = np.mod(np.degrees(np.asarray(north_angle, float) - np.asarray(yaw, float)), 360.0)
+    return np.asarray(np.where(h >= 360.0, 0.0, h), float)

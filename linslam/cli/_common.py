@@ -12,7 +12,7 @@ import numpy as np
 
 from linslam.errors import InputError
 from linslam.estimate import Estimate
-from linslam.graph import GpsFixes, PoseGraph
+from linslam.graph import PoseGraph
 
 
 def load_graph(path: str) -> PoseGraph:
@@ -38,16 +38,13 @@ def index_of_ids(graph: PoseGraph, ids: np.ndarray, source: str) -> np.ndarray:
 
 
 def attach_gps(graph: PoseGraph, path: str) -> PoseGraph:
-    """Attach the GPS CSV's fixes, projected to the planar frame at the first fix."""
-    from linslam.geo import LocalProjection
-    from linslam.io import read_gps_csv
+    """Attach the GPS CSV's fixes, projected to the planar frame at the first fix (rules and
+    warnings: `linslam.io.gps.gps_fixes_from_csv`; warnings go to stderr, one line each)."""
+    from linslam.io.gps import gps_fixes_from_csv
 
-    ids, lat, lon, sigma = read_gps_csv(path)
-    if len(ids) == 0:
-        raise InputError("no GPS fixes", source=path)
-    node = index_of_ids(graph, np.asarray(ids, dtype=np.int64), path)
-    proj = LocalProjection.at_first_fix(lat, lon)
-    gps = GpsFixes(node=node, lat=lat, lon=lon, sigma_m=sigma, planar=proj.to_planar(lat, lon))
+    gps, warnings = gps_fixes_from_csv(graph, path)
+    for w in warnings:
+        print(f"linslam: warning: {w}", file=sys.stderr)
     return graph.replace(gps=gps)
 
 

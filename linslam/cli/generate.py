@@ -18,6 +18,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="per-edge sigma spread s >= 1: each edge's own covariance (default 1)")
     p.add_argument("--gps-every", type=int, help="a GPS fix every K poses")
     p.add_argument("--gps-sigma", type=float, help="GPS error sigma, metres")
+    p.add_argument("--gps-error", choices=("white", "gauss-markov"),
+                   help="GPS error model (default white; gauss-markov adds a correlated bias)")
+    p.add_argument("--gps-bias-sigma", type=float,
+                   help="Gauss-Markov bias sigma per axis, metres (default 2)")
+    p.add_argument("--gps-tau", type=float,
+                   help="Gauss-Markov time constant, seconds (default 60)")
     p.add_argument("--outliers", type=float, help="ratio of false loop closures")
     p.add_argument("--outlier-policy", help="random | local | group | local-group")
     p.add_argument("-o", "--output", required=True, metavar="PREFIX",
@@ -31,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_cli(
         kind=args.kind, n=args.n, seed=args.seed, noise_t=args.noise_t, noise_r=args.noise_r,
         noise_t_y=args.noise_t_y, noise_dof=args.noise_dof, noise_spread=args.noise_spread,
-        gps_every=args.gps_every, gps_sigma=args.gps_sigma, outliers=args.outliers,
+        gps_every=args.gps_every, gps_sigma=args.gps_sigma, gps_error=args.gps_error,
+        gps_bias_sigma=args.gps_bias_sigma, gps_tau=args.gps_tau, outliers=args.outliers,
         outlier_policy=args.outlier_policy,
     )
     graph = generate(config)

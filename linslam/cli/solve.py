@@ -13,8 +13,10 @@ from linslam.cli._common import (
     load_graph,
     print_json,
 )
+from linslam.cli._georef import print_gps_warnings, write_latlon
 from linslam.config import parse_set_args
 from linslam.cost import graph_cost
+from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 from linslam.methods import available_methods, get_method
 
@@ -27,6 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="overrides",
                    help="set a field of the back-end's config (repeatable)")
     p.add_argument("-o", "--output", help="write the estimate as g2o (poses + input edges)")
+    p.add_argument("--latlon", action="store_true",
+                   help="with --gps: -o OUT.csv gets id,lat,lon,heading (degrees clockwise "
+                        "from true north) per pose instead of g2o")
     p.add_argument("--duplicates", choices=("error", "drop", "keep"), default="error",
                    help="exact repeats of an edge: refuse (default), drop the repeats, keep them")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -44,14 +49,20 @@ def run(args: argparse.Namespace) -> int:
     graph = apply_duplicate_policy(graph, args.duplicates, args.graph)
     if args.gps:
         graph = attach_gps(graph, args.gps)
+    if args.latlon and not (args.gps and args.output):
+        raise InputError("--latlon needs --gps FIXES.csv and -o OUT.csv")
     est = method.solve(graph, config)
+    print_gps_warnings(est)
     cost = graph_cost(graph, est.poses)
     summary = estimate_summary(graph, est, cost)
     if args.output:
         from linslam.io import write_graph
 
         out = Path(args.output)
-        write_graph(out, graph, poses=est.poses)
+        if args.latlon:
+            write_latlon(out, graph, est)
+        else:
+            write_graph(out, graph, poses=est.poses)
         with atomic_write(out.with_suffix(".json")) as fh:
             json.dump({k: v for k, v in summary.items()}, fh, indent=2, default=str)
             fh.write("\n")

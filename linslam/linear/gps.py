@@ -472,10 +472,11 @@ def scale_from_distances(eqs: GpsEquations, positions_unit: ComplexArray) -> flo
 
 
 def similarity_to_fixes(
-    positions: ComplexArray, fixes: PlanarFixes
+    positions: ComplexArray, fixes: PlanarFixes, rigid: bool = False
 ) -> tuple[complex, complex]:
     """(a, b) minimising sum_g |a p_g + b - z_g|^2 / sigma_g^2: the orientation-preserving
-    similarity that puts the estimate on the fixes (|a| its scale, arg a its rotation)."""
+    similarity that puts the estimate on the fixes (|a| its scale, arg a its rotation); with
+    `rigid`, |a| = 1 (the best rotation is the same, the translation follows)."""
     w = 1.0 / fixes.sigma**2
     p = positions[fixes.node]
     pm = np.sum(w * p) / np.sum(w)
@@ -483,6 +484,8 @@ def similarity_to_fixes(
     dp, dz = p - pm, fixes.z - zm
     den = float(np.sum(w * np.abs(dp) ** 2))
     a = complex(np.sum(w * np.conj(dp) * dz) / den) if den > 0 else 1.0 + 0j
+    if rigid and abs(a) > 0:
+        a = a / abs(a)
     return a, complex(zm - a * pm)
 
 

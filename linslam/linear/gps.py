@@ -155,9 +155,9 @@ class CrossSample:
 
 def _distinct_triples(k: int, size: int, rng: np.random.Generator) -> IntArray:
     """`size` uniformly random sets of three distinct indices in 0..k-1, sorted, (size, 3)."""
-    a = rng.integers(0, k, size)
-    b = rng.integers(0, k - 1, size)
-    c = rng.integers(0, k - 2, size)
+    # one call, row by row: a longer batch extends a shorter one (the draw count is exact)
+    abc = rng.integers(0, np.array([k, k - 1, k - 2]), size=(size, 3))
+    a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
     b = b + (b >= a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     c = c + (c >= lo)

@@ -98,3 +98,50 @@ def test_attach_gps_and_determinism(graph):
 def test_invalid_configs_raise_input_error(kwargs):
     with pytest.raises(InputError):
         GpsConfig(**kwargs)
+
+
+def test_linear_recurrence_matches_the_loop():
+    from datasets.gps import linear_recurrence
+
+    rng = np.random.default_rng(5)
+    a, u = rng.uniform(0, 1, 37), rng.normal(size=(37, 2))
+    x, expect = np.zeros(2), []
+    for k in range(37):
+        x = a[k] * x + u[k]
+        expect.append(x.copy())
+    np.testing.assert_allclose(linear_recurrence(a, u), np.array(expect), atol=1e-14)
+
+
+def test_gauss_markov_is_stationary_with_the_right_correlation():
+    from datasets.gps import gauss_markov
+
+    rng = np.random.default_rng(6)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 100_000))  # irregular times (dropouts, rates)
+    b = gauss_markov(t, 2.0, 20.0, rng)
+    assert abs(b.std() / 2.0 - 1) < 0.03 and abs(b.mean()) < 0.1
+    # correlation at lag dt is exp(-dt/tau)
+    lag = 20
+    dt = np.median(t[lag:] - t[:-lag])
+    r = np.corrcoef(b[:-lag, 0], b[lag:, 0])[0, 1]
+    assert abs(r - np.exp(-dt / 20.0)) < 0.03
+    # the first sample is already stationary
+    first = np.array([gauss_markov(np.array([0.0, 1.0]), 2.0, 20.0, np.random.default_rng(s))[0]
+                      for s in range(2000)])
+    assert abs(first.std() / 2.0 - 1) < 0.05
+
+
+def test_gauss_markov_errors_are_correlated_and_white_draws_unchanged(graph):
+    white = GpsConfig(every=2, sigma_m=0.5)
+    gm = GpsConfig(every=2, sigma_m=0.5, error="gauss-markov", bias_sigma_m=3.0, tau_s=50.0)
+    a, _ = synthesize_gps_labelled(graph.truth, white, np.random.default_rng(7))
+    b, _ = synthesize_gps_labelled(graph.truth, gm, np.random.default_rng(7))
+    ea = a.planar - graph.truth[a.node, :2]
+    eb = b.planar - graph.truth[b.node, :2]
+    bias = eb - ea  # white draws come first, so the difference is the bias alone
+    assert np.corrcoef(bias[:-1, 0], bias[1:, 0])[0, 1] > 0.9
+    np.testing.assert_allclose(b.sigma_m, np.hypot(0.5, 3.0))
+    np.testing.assert_allclose(a.sigma_m, 0.5)
+    with pytest.raises(InputError, match="tau_s"):
+        GpsConfig(error="gauss-markov", tau_s=0.0)
+    with pytest.raises(InputError, match="error"):
+        GpsConfig(error="pink")  # type: ignore[arg-type]

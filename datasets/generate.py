@@ -62,6 +62,9 @@ class GenerateConfig:
     noise_t_y: float | None = None
     """Lateral (y) translation sigma, metres, for anisotropic noise (default: noise_t, or the
     kind's default). M3500's written information claims 0.15 m x, 0.05 m y, 0.01 rad."""
+    lc_prob: float | None = None
+    """Manhattan only: probability of a loop closure at distance 0 (default 0.11, M3500's);
+    small values (0.002) give few closures and strong drift, the setting where GPS matters."""
     gps_every: int | None = None
     """A GPS fix at every k-th pose; None (and no gps_rate_hz): no GPS."""
     gps_rate_hz: float | None = None
@@ -113,6 +116,8 @@ class GenerateConfig:
                 f"{self.kind} draws noise from the real graph's own information; "
                 "--noise-t/--noise-r do not apply"
             )
+        if self.lc_prob is not None and (self.kind != "manhattan" or not 0 <= self.lc_prob <= 1):
+            raise InputError(f"lc_prob applies to manhattan only, in [0, 1]; got {self.lc_prob!r}")
         if not (np.isfinite(self.noise_spread) and self.noise_spread >= 1):
             raise InputError(f"--noise-spread must be >= 1, got {self.noise_spread!r}")
         if self.kind.startswith("resimulate:") and (
@@ -174,6 +179,8 @@ def base_graph(config: GenerateConfig) -> PoseGraph:
     if config.kind == "manhattan":
         m = ManhattanConfig()
         m = dataclasses.replace(m, n_poses=config.n or m.n_poses, noise=_noise(m.noise, config))
+        if config.lc_prob is not None:
+            m = dataclasses.replace(m, lc_prob=config.lc_prob)
         return generate_manhattan(m, config.seed)
     if config.kind == "intel":
         c = IntelConfig()

@@ -85,8 +85,11 @@ class LinearConfig:
     the map's shape only; gauge and scale still come from the anchor and Procedure 7.
     "absolute" (beyond the paper): each fix is the linear equation p_g = z_g in the GPS planar
     frame, weight 1/sigma_g^2; non-homogeneous, so it fixes gauge and scale: no anchor, no rho.
-    "both": triangles and absolute equations. "none": the fixes are ignored. Every later stage
-    (position solve, Gauss-Newton step) includes the same equations. Default: the paper's."""
+    "both": triangles and absolute equations (the two share the fixes' errors, so each fix's
+    information counts more than once). "none": the fixes are ignored. Every later stage
+    (position solve, Gauss-Newton step) includes the same equations. In the virtual-point solve
+    the GPS weights are put in the edge equations' units (`linslam.linear.gps.
+    weight_calibration`, beyond the paper). Default: the paper's."""
 
     gps_adjacent: bool = True
     """Add Procedure 5's triangles of consecutive fixes (the paper builds both kinds)."""
@@ -94,7 +97,9 @@ class LinearConfig:
     delta_req: int = 100
     """Delta_req of Procedure 6: the number of cross-node triangles wanted (0: none). The paper
     gives no value; 100 triangles over a few hundred fixes tie the whole map together at a
-    negligible cost (one sparse row each)."""
+    negligible cost (one sparse row each). Many more are not better: triangles that share fixes
+    share their errors but are weighted as independent, so GPS becomes over-confident (measured
+    on 3000-pose drifting grids with 300 fixes: best ATE at 30-100, worse at 1000)."""
 
     f_max: int = 100_000
     """f_max of Procedure 6: the most random triples drawn. The paper gives no value; with

@@ -167,3 +167,12 @@ def test_noise_spread_options_and_errors():
         GenerateConfig(noise_t_y=0.0)
     with pytest.raises(InputError):
         GenerateConfig(kind="resimulate:intel", noise_spread=2.0)
+
+
+def test_lc_prob_sets_the_manhattan_closure_rate():
+    from datasets.generate import generate as gen
+
+    few = gen("manhattan", n=600, seed=0, lc_prob=0.0)
+    assert few.n_edges == 599
+    with pytest.raises(InputError, match="lc_prob"):
+        gen("intel", n=100, lc_prob=0.1)

@@ -408,6 +408,13 @@ def gps_equations(graph: PoseGraph, config: LinearConfig) -> GpsEquations:
         cross, draws = sample.triangles, sample.draws
         tri = Triangles(*(np.concatenate([getattr(adjacent, f), getattr(cross, f)])
                           for f in ("i", "j", "k")))
+        # two fixes of one pose (possible in graphs built in memory; the CLI averages them)
+        # would make the equation read p_k = p_i: such triangles carry no shape and are dropped
+        node = fixes.node
+        own = (node[tri.i] != node[tri.j]) & (node[tri.i] != node[tri.k])
+        own &= node[tri.j] != node[tri.k]
+        if not own.all():
+            tri = Triangles(tri.i[own], tri.j[own], tri.k[own])
         if len(tri):
             parts.append(triangle_rows(fixes, tri, n, config.gps_weighting))
     absolute = config.gps_mode in ("absolute", "both")

@@ -389,3 +389,14 @@ def test_too_few_or_coincident_fixes_are_skipped_with_a_warning():
     gps = GpsFixes(np.array([0, 3, 6]), np.full(3, 30.0), np.full(3, 120.0), np.ones(3))
     est = solve_linear(g.replace(gps=gps), LinearConfig())
     assert "within gps_eps_thres" in est.diagnostics["gps_warning"]
+
+
+def test_triangles_never_join_two_fixes_of_one_pose():
+    g = with_gps(chain(30, np.random.default_rng(15)), 30.0, 120.0, every=3)
+    gps = g.gps
+    assert gps is not None
+    twice = GpsFixes(np.r_[gps.node, gps.node[:4]], np.r_[gps.lat, gps.lat[:4] + 1e-5],
+                     np.r_[gps.lon, gps.lon[:4]], np.r_[gps.sigma_m, gps.sigma_m[:4]])
+    eqs = gps_equations(g.replace(gps=twice), LinearConfig(delta_req=200, p_thres=1e9))
+    E = eqs.rows.matrix.tocsr()
+    assert np.all(np.diff(E.indptr) == 3)  # three distinct poses in every triangle row

@@ -154,6 +154,8 @@ class VirtualStage:
     """The GPS equations stacked into `system` (None: the graph has no fixes)."""
     gps_calibration: float | None = None
     """The factor applied to the GPS rows' weights in `system` (`gps.weight_calibration`)."""
+    gps_build_s: float = 0.0
+    """Time spent building the GPS equations (part of `build_s`)."""
 
     @property
     def free(self) -> bool:
@@ -179,11 +181,13 @@ def solve_virtual(
     system = build_edge_equations(
         graph, config.axis_length, config.equation_form, config.eps_thres, config.edge_variance
     )
+    t_gps = time.perf_counter()
     gps = gps_equations(graph, config) if graph.gps is not None else None
     calibration = None
     if gps is not None and gps.rows is not None:
         calibration = weight_calibration(graph, config, system)
         system = stack(system, gps.rows.virtual(calibration))
+    gps_s = time.perf_counter() - t_gps
     if extra is not None:
         system = stack(system, extra)
     build_s = time.perf_counter() - t
@@ -191,7 +195,7 @@ def solve_virtual(
         sol = solve_free(system, config.solver)
     else:
         sol = solve_anchored(system, anchor, config.axis_length, config.solver)
-    return VirtualStage(config, anchor, system, sol, build_s, gps, calibration)
+    return VirtualStage(config, anchor, system, sol, build_s, gps, calibration, gps_s)
 
 
 def solve_linear(
@@ -279,7 +283,8 @@ def finish_linear(
     phases["refinement"] = time.perf_counter() - t
 
     if gps is not None:
-        diagnostics.update(gps.diagnostics(), gps_weight_calibration=stage.gps_calibration)
+        diagnostics.update(gps.diagnostics(), gps_weight_calibration=stage.gps_calibration,
+                           gps_build_s=stage.gps_build_s)
         if rows is not None and gps.fixes is not None:
             if stage.free:
                 poses_gps = poses.copy()

@@ -213,6 +213,25 @@ def test_cross_sampler_finds_each_good_triangle_once_and_counts_draws():
                      strict=True))
     assert len(found) == len(set(found)) == len(good) and set(found) == good
     assert s.draws == 5000  # it kept drawing after rejections ("break" = draw again)
+    # the printed loop, where `break` after a failed test leaves the loop, stops at the first
+    # rejected draw of the same seeded stream and finds fewer
+    from linslam.linear.gps import _distinct_triples
+
+    rng, literal = np.random.default_rng(0), set()
+    for _ in range(5000):
+        t = tuple(_distinct_triples(len(z), 1, rng)[0].tolist())
+        if t not in good:
+            break
+        literal.add(t)
+    assert len(literal) < len(good)
+
+
+def test_one_threshold_named_p_thres():
+    """Procedure 6's input line calls it k_thres, its tests p_thres: one knob, p_thres."""
+    names = {f.name for f in dataclasses.fields(LinearConfig)}
+    assert "p_thres" in names and "k_thres" not in names
+    with pytest.raises(TypeError):
+        LinearConfig(k_thres=2.0)  # type: ignore[call-arg]
 
 
 def test_cross_sampler_is_seeded_and_its_draw_count_is_exact():

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from datasets.assemble import FloatArray, streams
-from datasets.gps import GpsConfig, attach_gps
+from datasets.gps import GpsConfig, GpsError, attach_gps
 from datasets.intel_like import IntelConfig, generate_intel
 from datasets.manhattan import ManhattanConfig, generate_manhattan
 from datasets.noise import NoiseModel
@@ -62,6 +62,9 @@ class GenerateConfig:
     noise_t_y: float | None = None
     """Lateral (y) translation sigma, metres, for anisotropic noise (default: noise_t, or the
     kind's default). M3500's written information claims 0.15 m x, 0.05 m y, 0.01 rad."""
+    lc_prob: float | None = None
+    """Manhattan only: probability of a loop closure at distance 0 (default 0.11, M3500's);
+    small values (0.002) give few closures and strong drift, the setting where GPS matters."""
     gps_every: int | None = None
     """A GPS fix at every k-th pose; None (and no gps_rate_hz): no GPS."""
     gps_rate_hz: float | None = None
@@ -80,6 +83,12 @@ class GenerateConfig:
     """Latitude of the world origin, degrees."""
     gps_origin_lon: float = HANGZHOU[1]
     """Longitude of the world origin, degrees."""
+    gps_error: GpsError = "white"
+    """GPS error model: "white" or "gauss-markov" (a time-correlated bias, `datasets.gps`)."""
+    gps_bias_sigma: float = 2.0
+    """Standard deviation of the Gauss-Markov bias per axis, metres."""
+    gps_tau: float = 60.0
+    """Time constant of the Gauss-Markov bias, seconds (pose k at k / keyframe_hz)."""
     outliers: float | None = None
     """Outlier ratio (false loop closures per loop closure, see outlier_ratio_of)."""
     outlier_count: int | None = None
@@ -107,6 +116,8 @@ class GenerateConfig:
                 f"{self.kind} draws noise from the real graph's own information; "
                 "--noise-t/--noise-r do not apply"
             )
+        if self.lc_prob is not None and (self.kind != "manhattan" or not 0 <= self.lc_prob <= 1):
+            raise InputError(f"lc_prob applies to manhattan only, in [0, 1]; got {self.lc_prob!r}")
         if not (np.isfinite(self.noise_spread) and self.noise_spread >= 1):
             raise InputError(f"--noise-spread must be >= 1, got {self.noise_spread!r}")
         if self.kind.startswith("resimulate:") and (
@@ -132,6 +143,9 @@ class GenerateConfig:
             multipath_m=self.gps_multipath_m,
             origin_lat=self.gps_origin_lat,
             origin_lon=self.gps_origin_lon,
+            error=self.gps_error,
+            bias_sigma_m=self.gps_bias_sigma,
+            tau_s=self.gps_tau,
         )
 
     def outlier_config(self) -> OutlierConfig | None:
@@ -165,6 +179,8 @@ def base_graph(config: GenerateConfig) -> PoseGraph:
     if config.kind == "manhattan":
         m = ManhattanConfig()
         m = dataclasses.replace(m, n_poses=config.n or m.n_poses, noise=_noise(m.noise, config))
+        if config.lc_prob is not None:
+            m = dataclasses.replace(m, lc_prob=config.lc_prob)
         return generate_manhattan(m, config.seed)
     if config.kind == "intel":
         c = IntelConfig()

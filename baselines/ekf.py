@@ -47,9 +47,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from baselines.kalman import ExtendedKalmanFilter
 from linslam import se2
-from linslam.config import to_dict
+from linslam.config import check_fields, to_dict
 from linslam.cost import graph_cost
-from linslam.errors import SolverError
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph, require_connected
 from linslam.methods import register
@@ -82,12 +82,9 @@ class EkfConfig:
     """Fuse the graph's GPS fixes (planar positions) as position updates when it has any."""
 
     def __post_init__(self) -> None:
-        if not self.memory_limit_gb > 0:
+        if not self.memory_limit_gb > 0:  # inf: no limit
             raise ValueError(f"memory_limit_gb must be > 0, got {self.memory_limit_gb}")
-        if not self.prior_sigma > 0:
-            raise ValueError(f"prior_sigma must be > 0, got {self.prior_sigma}")
-        if self.pending_rank < 0:
-            raise ValueError(f"pending_rank must be >= 0, got {self.pending_rank}")
+        check_fields(self, positive=("prior_sigma",), counts=("pending_rank",))
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,7 +183,7 @@ def check_memory(n_poses: int, limit_gb: float, pending_rank: int = 192) -> floa
     need_gb = memory_estimate_bytes(n_poses, pending_rank) / 1e9
     if need_gb > limit_gb:
         d = 3 * n_poses
-        raise SolverError(
+        raise SolverInputError(
             f"ekf: {n_poses} poses need a dense {d} x {d} covariance ({d * d:.3g} doubles, "
             f"about {need_gb:.3g} GB with the update's scratch), above memory_limit_gb="
             f"{limit_gb:g}; raise it with --set memory_limit_gb=... or use a sparse back-end"

@@ -47,7 +47,8 @@ from baselines.gtsam_graph import (
     poses_from_values,
 )
 from baselines.lago import anchor_pose
-from linslam.errors import SolverError
+from linslam.config import check_fields
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import FloatArray
@@ -67,6 +68,9 @@ class FastSyncConfig:
     """Elimination ordering; its last key is fixed to the identity (GTSAM default METIS)."""
     prior_sigma: float = 1e-6
     """Sigma of the prior on the anchor that left-aligns the result."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("prior_sigma", "translation_scale"))
 
 
 def information_matched_scale(information: FloatArray) -> float:
@@ -97,13 +101,13 @@ def fastsync_poses(graph: PoseGraph, config: FastSyncConfig) -> tuple[FloatArray
     """FAST-Sync's poses (n, 3) in the graph's units, and diagnostics."""
     require_connected(graph, "fastsync")
     if graph.n_edges == 0:
-        raise SolverError("fastsync: the graph has no edges")
+        raise SolverInputError("fastsync: the graph has no edges")
     t0 = time.perf_counter()
     scale = config.translation_scale
     if scale is None:
         scale = information_matched_scale(graph.information)
     if not scale > 0:
-        raise SolverError(f"fastsync: translation_scale must be positive, got {scale}")
+        raise SolverInputError(f"fastsync: translation_scale must be positive, got {scale}")
     meas = graph.measurement.copy()
     meas[:, :2] *= scale
     sigma = isotropic_sigmas(scaled_information(graph.information, scale), config.sigma_rule)

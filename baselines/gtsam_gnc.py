@@ -28,6 +28,7 @@ from baselines.gtsam_optim import (
     estimate_from,
     lm_params,
 )
+from linslam.config import check_fields
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
 
@@ -52,6 +53,17 @@ class GncConfig(LMConfig):
     """Factors GNC may not down-weight: the anchor prior, and optionally the odometry edges."""
     outlier_weight: float = 0.5
     """Edges whose final weight is below this are reported as outliers in diagnostics."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(
+            self,
+            open_unit=("inlier_probability",),
+            counts=("gnc_max_iterations",),
+            above_one=("mu_step",),
+            non_negative=("gnc_relative_cost_tol", "weights_tol"),
+            closed_unit=("outlier_weight",),
+        )
 
 
 def solve_gnc(

@@ -44,9 +44,9 @@ from baselines.gtsam_graph import (
     poses_from_values,
     values_from_poses,
 )
-from linslam.config import to_dict
+from linslam.config import check_fields, to_dict
 from linslam.cost import graph_cost
-from linslam.errors import InputError, SolverError
+from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.spanning import spanning_tree_guess
@@ -89,6 +89,16 @@ class GtsamConfig:
     back-end, `linear-best` if registered else `linear`). An `initial` argument overrides it."""
     use_gps: bool = True
     """Add the graph's planar GPS fixes as PoseTranslationPrior2D factors."""
+
+    def __post_init__(self) -> None:  # the subclasses' numeric fields too
+        check_fields(
+            self,
+            counts=("max_iterations",),
+            non_negative=("relative_error_tol", "absolute_error_tol", "error_tol"),
+            positive=("prior_sigma", "lambda_initial", "lambda_upper_bound", "delta_initial",
+                      "kernel_k"),
+            above_one=("lambda_factor",),
+        )
 
 
 @dataclass(frozen=True)
@@ -154,7 +164,7 @@ def initial_poses(
         return spanning_tree_guess(graph), which, {}
     if which == "file":
         if graph.initial is None:
-            raise SolverError(
+            raise SolverInputError(
                 f"graph {graph.name or ''} has no initial poses (no vertex lines); "
                 "use initial=spanning-tree"
             )

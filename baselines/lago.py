@@ -37,7 +37,8 @@ from baselines.gtsam_graph import (
     direct_estimate,
     poses_from_values,
 )
-from linslam.errors import SolverError
+from linslam.config import check_fields
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import FloatArray, IntArray
@@ -63,6 +64,9 @@ class LagoConfig:
     anchor is pose 0, else mst; mst also when the odometric path throws)."""
     prior_sigma: float = 1e-6
     """Sigma (m and rad) of the prior on the anchor pose."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("prior_sigma",))
 
 
 def missing_odometry(graph: PoseGraph) -> IntArray:
@@ -112,7 +116,7 @@ def lago_poses(graph: PoseGraph, config: LagoConfig) -> tuple[FloatArray, dict[s
             if len(missing)
             else f"the anchor is pose {graph.anchor}, not 0"
         )
-        raise SolverError(
+        raise SolverInputError(
             f"lago: the odometric path needs an edge (k, k+1) for every k and the anchor at "
             f"pose 0, but {where}; use spanning_tree=mst or auto"
         )
@@ -130,7 +134,10 @@ def lago_poses(graph: PoseGraph, config: LagoConfig) -> tuple[FloatArray, dict[s
             raise SolverError(f"lago ({tree} tree) failed: {' '.join(str(err).split())}") from err
         diag["lago_fallback"] = f"odometric path failed ({err}): used the minimum spanning tree"
         tree = "mst"
-        values = gtsam.lago.initialize(fg, False)
+        try:
+            values = gtsam.lago.initialize(fg, False)
+        except (IndexError, RuntimeError) as err2:
+            raise SolverError(f"lago (mst tree) failed: {' '.join(str(err2).split())}") from err2
     t2 = time.perf_counter()
     diag.update(lago_tree=tree, build_s=t1 - t0, lago_s=t2 - t1)
     if graph.gps is not None and len(graph.gps):

@@ -123,3 +123,44 @@ def _jsonable(v: Any) -> Any:
     if hasattr(v, "item"):
         return v.item()
     return str(v)
+
+
+def check_fields(
+    config: Any,
+    *,
+    positive: tuple[str, ...] = (),
+    non_negative: tuple[str, ...] = (),
+    above_one: tuple[str, ...] = (),
+    open_unit: tuple[str, ...] = (),
+    closed_unit: tuple[str, ...] = (),
+    counts: tuple[str, ...] = (),
+) -> None:
+    """Refuse values a config field cannot mean anything with (for `__post_init__`).
+
+    Each tuple names fields that must be: finite and > 0 (`positive`), finite and >= 0
+    (`non_negative`), finite and > 1 (`above_one`), in (0, 1) (`open_unit`), in [0, 1]
+    (`closed_unit`), or integers >= 0 (`counts`). A name the config does not have and a field
+    set to None are skipped. Raises `ValueError("FIELD must be ..., got VALUE")`, which
+    `apply_overrides` turns into a one-line `InputError`.
+    """
+    rules: list[tuple[tuple[str, ...], str, Any]] = [
+        (positive, "a finite number > 0", lambda v: v > 0),
+        (non_negative, "a finite number >= 0", lambda v: v >= 0),
+        (above_one, "a finite number > 1", lambda v: v > 1),
+        (open_unit, "a number in (0, 1)", lambda v: 0 < v < 1),
+        (closed_unit, "a number in [0, 1]", lambda v: 0 <= v <= 1),
+    ]
+    for names, what, ok in rules:
+        for name in names:
+            value = getattr(config, name, None)
+            if value is None:
+                continue
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and ok(value)):
+                raise ValueError(f"{name} must be {what}, got {value!r}")
+    for name in counts:
+        value = getattr(config, name, None)
+        if value is None:
+            continue
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+            raise ValueError(f"{name} must be an integer >= 0, got {value!r}")

@@ -1,8 +1,11 @@
 """The project's error types.
 
 Everything a user can cause (a bad file, a bad value, a graph a solver cannot handle) raises an
-`InputError`; the CLI turns it into one line on stderr and exit code 2. Anything else is a bug
-(exit code 1).
+`InputError`; the CLI turns it into one line on stderr and exit code 2. A numerical failure of a
+back-end (a singular system, a non-finite result) is a `SolverError`: one line, exit code 1.
+A back-end refusing an input it cannot handle (a disconnected graph, a graph above a memory
+limit) is a `SolverInputError`, both a `SolverError` and an `InputError` (exit code 2).
+Anything else is a bug (exit code 1, with the traceback).
 """
 
 from __future__ import annotations
@@ -67,5 +70,20 @@ class GraphError(InputError):
         return err
 
 
-class SolverError(InputError):
-    """A back-end refuses or fails on an input (disconnected, rank-deficient, too large)."""
+class SolverError(LinslamError):
+    """A numerical failure of a back-end (rank-deficient system, non-finite result).
+
+    Not the user's input: the CLI prints the one-line message and exits with code 1.
+    """
+
+    def __init__(self, message: str):
+        self.message = message
+        super().__init__(" ".join(message.split()))
+
+
+class SolverInputError(SolverError, InputError):
+    """A back-end refuses an input it cannot handle (disconnected graph, too large, an anchor
+    that is not a pose, non-finite equations from the chosen knobs): the user's input, exit 2."""
+
+    def __init__(self, message: str, source: str | None = None, line: int | None = None):
+        InputError.__init__(self, message, source, line)

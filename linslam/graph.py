@@ -205,20 +205,38 @@ class PoseGraph:
 
     def duplicate_edges(self) -> IntArray:
         """Indices of edges repeating an earlier edge exactly (pair, measurement, information)."""
+        return self.duplicates()[0]
+
+    def duplicates(self) -> tuple[IntArray, IntArray]:
+        """(edges repeating an earlier edge exactly, the first edge each repeats), in order."""
         if self.n_edges == 0:
-            return np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         rows = np.concatenate(
             [self.i[:, None], self.j[:, None], self.measurement, self.information.reshape(-1, 9)],
             axis=1,
         )
-        _, first = np.unique(rows, axis=0, return_index=True)
+        _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
         dup = np.ones(self.n_edges, dtype=bool)
         dup[first] = False
-        return np.flatnonzero(dup)
+        repeats = np.flatnonzero(dup)
+        return repeats, first[inverse.reshape(-1)[repeats]].astype(np.int64)
+
+    def edge_lines(self) -> IntArray | None:
+        """The 1-based line of each edge in the file the graph was read from, for messages;
+        None for a graph not read from a file (kept through `with_edges` and `replace`)."""
+        return self._cache.get("edge_lines")
+
+    def remember_edge_lines(self, lines: IntArray) -> None:
+        """Record the file line of each edge (readers call this); see `edge_lines`."""
+        lines = np.asarray(lines, dtype=np.int64)
+        if lines.shape != (self.n_edges,):
+            raise GraphError(f"edge lines have shape {lines.shape}, expected ({self.n_edges},)")
+        self._cache["edge_lines"] = lines
 
     def with_edges(self, keep: BoolArray | IntArray) -> PoseGraph:
         """A copy keeping only the selected edges (a boolean mask or indices)."""
         sel = np.asarray(keep)
+        lines = self.edge_lines()
         return replace(
             self,
             i=self.i[sel],
@@ -226,18 +244,34 @@ class PoseGraph:
             measurement=self.measurement[sel],
             information=self.information[sel],
             kind=None if self.kind is None else self.kind[sel],
-            _cache={},
+            _cache={} if lines is None else {"edge_lines": lines[sel]},
         )
 
     def replace(self, **changes: object) -> PoseGraph:
-        """A validated copy with some fields changed."""
-        return replace(self, _cache={}, **changes)  # type: ignore[arg-type]
+        """A validated copy with some fields changed (edge lines kept when the edges are)."""
+        lines = self.edge_lines()
+        same_edges = not {"i", "j", "measurement", "information"} & set(changes)
+        cache = {"edge_lines": lines} if lines is not None and same_edges else {}
+        return replace(self, _cache=cache, **changes)  # type: ignore[arg-type]
+
+
+MAX_INFORMATION_CONDITION = 1e12
+"""Largest condition number (largest / smallest eigenvalue) accepted for an information matrix.
+
+Several back-ends invert the information (the linear back-end's equation variances, LAGO's
+diagonal sigmas, the EKF's covariances); at a condition number of 1e12 the inverse keeps only
+about 4 of double precision's 16 digits, and beyond it an eigenvalue computed as positive may
+not be. Such matrices are refused as ill-conditioned (with the condition number) rather than
+solved to a result that cannot be trusted."""
 
 
 def validate_edges(
     n: int, i: IntArray, j: IntArray, measurement: FloatArray, information: FloatArray
 ) -> None:
-    """Raise `GraphError` (with the edge index) for the first edge that breaks the rules."""
+    """Raise `GraphError` (with the edge index) for the first edge that breaks the rules:
+    an end that is not a pose, a self-loop, a non-finite value, a non-symmetric information
+    matrix, one that is not positive definite (smallest eigenvalue <= 0) or one whose condition
+    number is at least `MAX_INFORMATION_CONDITION`."""
     m = len(i)
     if m == 0:
         return
@@ -263,8 +297,9 @@ def validate_edges(
     if bad.any():
         e = int(np.flatnonzero(bad)[0])
         raise GraphError(f"edge {i[e]}-{j[e]} has a non-symmetric information matrix", edge=e)
-    eig_min = np.linalg.eigvalsh(information)[:, 0]
-    bad = eig_min <= 1e-12 * np.maximum(scale, 1e-300)
+    eig = np.linalg.eigvalsh(information)
+    eig_min, eig_max = eig[:, 0], eig[:, -1]
+    bad = ~(eig_min > 0)
     if bad.any():
         e = int(np.flatnonzero(bad)[0])
         raise GraphError(
@@ -272,17 +307,28 @@ def validate_edges(
             f"(smallest eigenvalue {eig_min[e]:.3g})",
             edge=e,
         )
+    with np.errstate(over="ignore"):
+        condition = eig_max / eig_min
+    bad = ~(condition < MAX_INFORMATION_CONDITION)
+    if bad.any():
+        e = int(np.flatnonzero(bad)[0])
+        raise GraphError(
+            f"edge {i[e]}-{j[e]} information matrix is ill-conditioned (condition number "
+            f"{condition[e]:.3g} >= {MAX_INFORMATION_CONDITION:.0e}; eigenvalues "
+            f"{eig_min[e]:.3g} .. {eig_max[e]:.3g})",
+            edge=e,
+        )
 
 
 def require_connected(graph: PoseGraph, method: str) -> None:
-    """Raise `SolverError` naming the component sizes when the graph is disconnected."""
-    from linslam.errors import SolverError
+    """Raise `SolverInputError` naming the component sizes when the graph is disconnected."""
+    from linslam.errors import SolverInputError
 
     count, _ = graph.components()
     if count > 1:
         sizes = graph.component_sizes()
         shown = ", ".join(str(s) for s in sizes[:8]) + (", ..." if count > 8 else "")
-        raise SolverError(
+        raise SolverInputError(
             f"{method}: graph {graph.name or ''} is disconnected: {count} components of sizes "
             f"{shown} poses; solve each component separately"
         )

@@ -1,17 +1,20 @@
 """The `linslam` command line: argument parsing and the error contract.
 
-Exit codes: 0 success, 2 bad input (one line on stderr naming the file/line/value, no
-traceback), 1 internal error. Each sub-command lives in its own module of this package.
+Exit codes: 0 success; 2 bad input (one line on stderr naming the file/line/value, no
+traceback), including a file that cannot be written; 1 a numerical failure of a back-end (one
+line) or an internal error (a bug: the traceback). Each sub-command lives in its own module of
+this package.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import traceback
 from collections.abc import Sequence
 
-from linslam.errors import InputError
+from linslam.errors import InputError, SolverError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -33,6 +36,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _fail(message: str, code: int) -> int:
+    """Print `linslam: error: MESSAGE` as one line on stderr (after what stdout holds)."""
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()
+    print("linslam: error: " + " ".join(message.split()), file=sys.stderr, flush=True)
+    return code
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `linslam` console script."""
     try:
@@ -40,17 +51,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
     except InputError as err:
-        print(f"linslam: error: {err}", file=sys.stderr)
-        return EXIT_INPUT
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as err:
-        name = getattr(err, "filename", None) or ""
-        print(f"linslam: error: {name}: {err.strerror or err}", file=sys.stderr)
-        return EXIT_INPUT
+        return _fail(str(err), EXIT_INPUT)
+    except SolverError as err:  # a numerical failure of a back-end, not the user's input
+        return _fail(str(err), EXIT_INTERNAL)
+    except BrokenPipeError:
+        return EXIT_OK
+    except OSError as err:  # the file system refused (missing file, no permission, disk full)
+        name = getattr(err, "filename", None)
+        where = f"{name}: " if name else ""
+        return _fail(f"{where}{err.strerror or err}", EXIT_INPUT)
+    except MemoryError:
+        return _fail("out of memory", EXIT_INTERNAL)
     except KeyboardInterrupt:
         print("linslam: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return EXIT_OK
     except Exception:  # a bug: say so, with the traceback, exit 1
         traceback.print_exc()
         print("linslam: internal error (this is a bug; please report it)", file=sys.stderr)

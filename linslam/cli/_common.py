@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import json
-import math
+import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from linslam.errors import InputError
 from linslam.estimate import Estimate
 from linslam.graph import GpsFixes, PoseGraph
+from linslam.io.jsonsafe import dump_json
 
 
 def load_graph(path: str) -> PoseGraph:
@@ -24,16 +24,26 @@ def load_graph(path: str) -> PoseGraph:
     return read_graph(path)
 
 
-def index_of_ids(graph: PoseGraph, ids: np.ndarray, source: str) -> np.ndarray:
-    """Pose indices of original vertex ids; an `InputError` names an unknown id."""
+def index_of_ids(
+    graph: PoseGraph, ids: np.ndarray, source: str, lines: np.ndarray | None = None
+) -> np.ndarray:
+    """Pose indices of original vertex ids; an `InputError` names an unknown id and its line.
+
+    `lines` gives the 1-based line of each id in `source`; without it the line is looked up in
+    the file (`linslam.io.line_of_id`) when there is an unknown id.
+    """
+    from linslam.io import line_of_id
+
     known = graph.ids
     order = np.argsort(known)
     pos = np.searchsorted(known[order], ids)
     pos = np.clip(pos, 0, len(known) - 1)
     found = known[order][pos] == ids
     if not found.all():
-        bad = int(ids[np.flatnonzero(~found)[0]])
-        raise InputError(f"node {bad} is not a pose of the graph", source=source)
+        k = int(np.flatnonzero(~found)[0])
+        bad = int(ids[k])
+        line = int(lines[k]) if lines is not None else line_of_id(source, bad)
+        raise InputError(f"node {bad} is not a pose of the graph", source=source, line=line)
     return order[pos]
 
 
@@ -51,39 +61,75 @@ def attach_gps(graph: PoseGraph, path: str) -> PoseGraph:
     return graph.replace(gps=gps)
 
 
-def apply_duplicate_policy(graph: PoseGraph, policy: str, source: str) -> PoseGraph:
-    """Exact repeats of an edge: refuse (default), drop the repeats, or keep them."""
-    dup = graph.duplicate_edges()
-    if len(dup) == 0 or policy == "keep":
+DuplicatePolicy = Literal["keep", "drop", "error"]
+
+
+def describe_duplicates(graph: PoseGraph) -> str:
+    """"N exact duplicate edge(s) (first: line 57 repeats line 12)"; edges named by their ids
+    when the graph does not come from a file."""
+    dup, first = graph.duplicates()
+    e, f = int(dup[0]), int(first[0])
+    lines = graph.edge_lines()
+    if lines is not None:
+        where = f"line {lines[e]} repeats line {lines[f]}"
+    else:
+        ids = graph.ids
+        where = f"edge {ids[graph.i[e]]}-{ids[graph.j[e]]} repeats an earlier edge"
+    return f"{len(dup)} exact duplicate edge(s) (first: {where})"
+
+
+def apply_duplicate_policy(
+    graph: PoseGraph, policy: DuplicatePolicy | None, source: str
+) -> PoseGraph:
+    """Exact repeats of an edge (same ends, measurement and information).
+
+    None (the default) keeps them, each one more measurement as g2o, GTSAM's readG2o and SE-Sync
+    read them, and prints one warning line on stderr; "keep" keeps them silently; "drop"
+    keeps the first of each; "error" refuses the graph naming the lines.
+    """
+    if policy == "keep" or len(graph.duplicate_edges()) == 0:
         return graph
     if policy == "drop":
         keep = np.ones(graph.n_edges, dtype=bool)
-        keep[dup] = False
+        keep[graph.duplicate_edges()] = False
         return graph.with_edges(keep)
-    e = int(dup[0])
-    ids = graph.ids
-    raise InputError(
-        f"{len(dup)} duplicate edge(s): edge {ids[graph.i[e]]}-{ids[graph.j[e]]} (edge #{e + 1}) "
-        "repeats an earlier edge exactly; use --duplicates drop or --duplicates keep",
-        source=source,
-    )
+    what = describe_duplicates(graph)
+    if policy == "error":
+        raise InputError(f"{what}; use --duplicates keep or --duplicates drop", source=source)
+    warn(f"{source}: {what} kept, each as one more measurement; "
+         "--duplicates drop or --duplicates error to change that")
+    return graph
 
 
-def _clean(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, np.generic):
-        return _clean(v.item())
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    return v
+def warn(message: str) -> None:
+    """One warning line on stderr (stdout flushed first, so the two stay in order)."""
+    sys.stdout.flush()
+    print("linslam: warning: " + " ".join(message.split()), file=sys.stderr, flush=True)
 
 
 def print_json(obj: dict[str, Any]) -> None:
-    json.dump(_clean(obj), sys.stdout, sort_keys=False)
-    sys.stdout.write("\n")
+    """`obj` as one line of strict JSON on stdout (non-finite numbers as null)."""
+    dump_json(obj, sys.stdout)
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
+
+
+def _int_at_least(text: str, low: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+    return value
 
 
 def estimate_summary(graph: PoseGraph, est: Estimate, cost: float) -> dict[str, Any]:

@@ -169,7 +169,7 @@ def read_graph_file(path: PathLike, fmt: GraphFormat) -> PoseGraph:
     information[:, cols, rows] = values[:, 3:]
     contiguous = n > 0 and ids_sorted[0] == 0 and ids_sorted[-1] == n - 1
     try:
-        return PoseGraph(
+        graph = PoseGraph(
             n_poses=n,
             i=index[:, 0],
             j=index[:, 1],
@@ -188,6 +188,8 @@ def read_graph_file(path: PathLike, fmt: GraphFormat) -> PoseGraph:
             a, b = ends[e]
             err = GraphError(f"{err.message} (ids {a} {b} in the file)", edge=e)
         raise err.located(source, int(edge_lines[e])) from None
+    graph.remember_edge_lines(edge_lines)
+    return graph
 
 
 def graph_lines(graph: PoseGraph, fmt: GraphFormat, poses: FloatArray | None):

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.config import to_dict
 from linslam.cost import graph_cost
-from linslam.errors import SolverError
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
@@ -65,10 +65,12 @@ class AnchoredSolution:
 
 
 def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
-    """The pose whose frame fixes the gauge; `SolverError` when out of range."""
+    """The pose whose frame fixes the gauge; `SolverInputError` when out of range."""
     a = graph.anchor if config.anchor is None else int(config.anchor)
     if not 0 <= a < graph.n_poses:
-        raise SolverError(f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})")
+        raise SolverInputError(
+            f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})"
+        )
     return a
 
 

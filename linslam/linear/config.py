@@ -10,12 +10,20 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
+from linslam.config import check_fields
+
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
 ScaleTerms = Literal["J1+J2", "J1", "J2"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
+
+
+MAX_AXIS_LENGTH = 1e12
+"""Largest axis_length accepted. The equations carry a translation t only within the rounding
+of z = t + L r (about 1e-16 L), so at L = 1e12 translations below 1e-4 units are already
+lost, and far larger L overflow (L^2 in the scale polynomial)."""
 
 
 @dataclass(frozen=True)
@@ -77,10 +85,11 @@ class LinearConfig:
     None means the graph's anchor (its first FIXed pose, else pose 0)."""
 
     def __post_init__(self) -> None:
-        if not self.axis_length > 0:
-            raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
-        if not self.eps_thres >= 0:
-            raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
+        check_fields(self, positive=("axis_length",), non_negative=("eps_thres",))
+        if self.axis_length > MAX_AXIS_LENGTH:
+            raise ValueError(
+                f"axis_length must be at most {MAX_AXIS_LENGTH:g}, got {self.axis_length!r}"
+            )
         if self.anchor is not None and self.anchor < 0:
             raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
 

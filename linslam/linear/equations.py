@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from linslam.errors import SolverInputError
 from linslam.graph import PoseGraph
 from linslam.linear.config import EdgeVariance, EquationForm
 from linslam.linear.variance import equation_variances
@@ -98,7 +99,7 @@ def triangle_coefficients(
         c_ix = z_iy - z_k
         c_iy = z_k - z_ix
         c_k = np.full(m, z_ix - z_iy)
-        gain2 = np.full(m, abs(z_iy - z_ix) ** 2)
+        gain2 = np.full(m, np.float64(abs(z_iy - z_ix)) ** 2)
         return c_ix, c_iy, c_k, code, gain2
     if form != "paper":
         raise ValueError(f"equation_form {form!r}: expected one of {get_args(EquationForm)}")
@@ -111,7 +112,7 @@ def triangle_coefficients(
     with np.errstate(divide="ignore", invalid="ignore"):
         w = d_y / d_x
         # dr/dz_k = -(dw/dz_k)(p_ix - p_k) = -(z_iy - z_ix)/(z_ix - z_k) at the true points
-        gain2 = abs(z_iy - z_ix) ** 2 / dist2_x
+        gain2 = np.float64(abs(z_iy - z_ix)) ** 2 / dist2_x
     # p_iy - p_k - w (p_ix - p_k) = 0
     c_ix = -w
     c_iy = np.ones(m, dtype=np.complex128)
@@ -136,10 +137,18 @@ def build_edge_equations(
 ) -> EquationSystem:
     """Procedure 1: two equations per edge, row 2e for j_x and row 2e+1 for j_y of edge e."""
     n, m = graph.n_poses, graph.n_edges
-    _, z_jx, z_jy = local_virtual_points(graph.measurement, axis_length)
-    cx = triangle_coefficients(z_jx, axis_length, form, eps_thres)
-    cy = triangle_coefficients(z_jy, axis_length, form, eps_thres)
-    var_x, var_y = equation_variances(edge_variance, graph.information, axis_length, cx[4], cy[4])
+    # overflow or 0/0 (a huge L, an exact coincidence with eps_thres = 0) is refused below
+    with np.errstate(all="ignore"):
+        _, z_jx, z_jy = local_virtual_points(graph.measurement, axis_length)
+        cx = triangle_coefficients(z_jx, axis_length, form, eps_thres)
+        cy = triangle_coefficients(z_jy, axis_length, form, eps_thres)
+        var_x, var_y = equation_variances(
+            edge_variance, graph.information, axis_length, cx[4], cy[4]
+        )
+        weight_x, weight_y = 1.0 / var_x, 1.0 / var_y
+    bad = ~np.isfinite(np.column_stack([*cx[:3], *cy[:3], weight_x, weight_y])).all(axis=1)
+    if bad.any():
+        raise non_finite_error(graph, int(np.flatnonzero(bad)[0]), axis_length, form, eps_thres)
 
     cols = np.empty((m, 2, 3), dtype=np.int32)
     cols[:, :, 0] = (2 * graph.i)[:, None]
@@ -152,7 +161,7 @@ def build_edge_equations(
     indptr = np.arange(0, 6 * m + 1, 3, dtype=np.int32)
     A = sp.csr_matrix((data.reshape(-1), cols.reshape(-1), indptr), shape=(2 * m, 2 * n))
     weight = np.empty(2 * m)
-    weight[0::2], weight[1::2] = 1.0 / var_x, 1.0 / var_y
+    weight[0::2], weight[1::2] = weight_x, weight_y
     degenerate = np.empty(2 * m, dtype=np.int8)
     degenerate[0::2], degenerate[1::2] = cx[3], cy[3]
     return EquationSystem(
@@ -161,6 +170,21 @@ def build_edge_equations(
         weight=weight,
         edge=np.repeat(np.arange(m, dtype=np.int64), 2),
         degenerate=degenerate,
+    )
+
+
+def non_finite_error(
+    graph: PoseGraph, e: int, axis_length: float, form: EquationForm, eps_thres: float
+) -> SolverInputError:
+    """The error for edge `e`, whose equations came out non-finite, named by its file ids."""
+    ids = graph.ids
+    lines = graph.edge_lines()
+    where = f" (line {lines[e]})" if lines is not None else ""
+    return SolverInputError(
+        f"linear: edge {ids[graph.i[e]]}-{ids[graph.j[e]]}{where} gives non-finite equation "
+        f"coefficients or weights with axis_length={axis_length!r}, equation_form={form}, "
+        f"eps_thres={eps_thres!r} (a virtual point exactly on i_x or i_y needs eps_thres > 0 "
+        "or equation_form=division_free; a huge axis_length overflows)"
     )
 
 

@@ -152,7 +152,5 @@ def test_disconnected_graph_is_refused():
     graph = make_graph(truth, np.array([[0, 1], [1, 2], [3, 4], [4, 5]]))
     with pytest.raises(SolverError, match="disconnected"):
         solve_fastsync(graph)
-    with pytest.raises(SolverError, match="positive"):
-        solve_fastsync(
-            make_graph(truth, chain_with_loops(6, 1, 2)), FastSyncConfig(translation_scale=-1.0)
-        )
+    with pytest.raises(ValueError, match="translation_scale must be a finite number > 0"):
+        FastSyncConfig(translation_scale=-1.0)

@@ -13,6 +13,8 @@ the same config give identical arrays and identical file bytes.
 from __future__ import annotations
 
 import dataclasses
+import os
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -26,6 +28,7 @@ from datasets.manhattan import ManhattanConfig, generate_manhattan
 from datasets.noise import NoiseModel
 from datasets.outliers import OutlierConfig, OutlierPolicy, inject_outliers
 from linslam import se2
+from linslam.config import check_fields, field_types
 from linslam.errors import InputError
 from linslam.geo import HANGZHOU
 from linslam.graph import EdgeKind, PoseGraph
@@ -98,8 +101,26 @@ class GenerateConfig:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise InputError(f"unknown kind {self.kind!r}; expected one of " + ", ".join(KINDS))
+        check_choices(self)
+        try:
+            check_fields(
+                self,
+                counts=("n", "seed", "gps_every", "outlier_count", "outlier_group_size"),
+                positive=("noise_t", "noise_r", "noise_t_y", "noise_dof", "gps_rate_hz",
+                          "keyframe_hz", "gps_sigma"),
+                non_negative=("outliers", "gps_multipath_m"),
+                closed_unit=("gps_dropout", "gps_multipath_prob"),
+            )
+        except ValueError as err:  # "noise_t must be ..." -> "--noise-t must be ..."
+            name, _, rest = str(err).partition(" ")
+            raise InputError(f"--{name.replace('_', '-')} {rest}") from None
         if self.n is not None and self.n < 2:
             raise InputError(f"--n must be >= 2, got {self.n}")
+        if self.noise_r is not None and self.noise_r > np.pi:
+            raise InputError(f"--noise-r must be at most pi (radians), got {self.noise_r!r}")
+        if not (abs(self.gps_origin_lat) <= 90 and abs(self.gps_origin_lon) <= 180):
+            raise InputError(f"gps origin ({self.gps_origin_lat!r}, {self.gps_origin_lon!r}) "
+                             "is not a latitude in [-90, 90] and a longitude in [-180, 180]")
         if self.kind.startswith("resimulate:") and (
             self.noise_t is not None or self.noise_r is not None
         ):
@@ -148,6 +169,57 @@ class GenerateConfig:
         )
 
 
+def check_choices(config: object) -> None:
+    """An `InputError` for a `Literal` field set to a value outside its choices."""
+    for name, tp in field_types(type(config)).items():
+        if typing.get_origin(tp) is Literal:
+            value = getattr(config, name)
+            if value not in typing.get_args(tp):
+                raise InputError(
+                    f"--{name.replace('_', '-')} {value!r}: expected one of "
+                    + ", ".join(map(str, typing.get_args(tp)))
+                )
+
+
+#: peak bytes of `generate` per pose and per pose squared (tracemalloc peaks measured at
+#: n = 5,000, 20,000 and 60,000 poses, rounded up; both kinds hold an n x n-sized term)
+_MEMORY_MODEL = {"manhattan": (5_000.0, 0.15), "intel": (3_000.0, 1.5)}
+#: bytes per requested outlier edge (its measurement, information, label and bookkeeping)
+_OUTLIER_BYTES = 1_000.0
+
+
+def memory_estimate_bytes(config: GenerateConfig) -> float:
+    """About how many bytes `generate(config)` needs at its peak (None for resimulate kinds,
+    which are bounded by their real graph)."""
+    n = float(config.n if config.n is not None else (3500 if config.kind == "manhattan" else 1728))
+    per_pose, per_pair = _MEMORY_MODEL.get(config.kind, (5_000.0, 0.0))
+    edges = 3.0 * n  # both generators make fewer than 3 edges per pose
+    outliers = float(config.outlier_count or 0) + (config.outliers or 0.0) * edges
+    return per_pose * n + per_pair * n * n + _OUTLIER_BYTES * outliers
+
+
+def physical_memory_bytes() -> float | None:
+    """The machine's physical memory, when the platform says."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(config: GenerateConfig) -> None:
+    """Refuse, before allocating anything, a graph that cannot fit in this machine's memory."""
+    need = memory_estimate_bytes(config)
+    have = physical_memory_bytes()
+    if have is not None and need > have:
+        given = [f"--{k.replace('_', '-')} {v}" for k, v in
+                 (("n", config.n), ("outliers", config.outliers),
+                  ("outlier_count", config.outlier_count)) if v is not None]
+        raise InputError(
+            f"generating {config.kind} with {' '.join(given) or 'its defaults'} needs about "
+            f"{need / 1e9:.3g} GB of memory; this machine has {have / 1e9:.3g} GB"
+        )
+
+
 def _noise(default: NoiseModel, config: GenerateConfig) -> NoiseModel:
     sx, sy, sr = np.sqrt(np.diag(default.scale))
     t, ty = config.noise_t, config.noise_t_y
@@ -185,6 +257,7 @@ def generate(config: GenerateConfig | str, **changes: object) -> PoseGraph:
         config = GenerateConfig(kind=config, **changes)  # type: ignore[arg-type]
     elif changes:
         config = dataclasses.replace(config, **changes)  # type: ignore[arg-type]
+    check_memory(config)
     graph = base_graph(config)
     rngs = streams(config.seed, 5)
     outlier_config = config.outlier_config()
@@ -211,8 +284,10 @@ def dead_reckoning(graph: PoseGraph) -> FloatArray:
 
 
 def write_outputs(prefix: str | Path, graph: PoseGraph) -> dict[str, Path]:
-    """Write PREFIX.g2o, PREFIX.truth.csv, PREFIX.gps.csv (with GPS), PREFIX.labels.csv."""
+    """Write PREFIX.g2o, PREFIX.truth.csv, PREFIX.gps.csv (with GPS), PREFIX.labels.csv: the
+    whole set or, when any file fails, none of them (`atomic_group`)."""
     from linslam.io import write_g2o, write_gps_csv, write_labels_csv, write_trajectory_csv
+    from linslam.io.atomic import atomic_group
 
     base = str(prefix)
     paths = {
@@ -220,16 +295,18 @@ def write_outputs(prefix: str | Path, graph: PoseGraph) -> dict[str, Path]:
         "truth": Path(base + ".truth.csv"),
         "labels": Path(base + ".labels.csv"),
     }
-    write_g2o(paths["graph"], graph, dead_reckoning(graph))
-    if graph.truth is not None:
-        write_trajectory_csv(paths["truth"], graph.ids, graph.truth)
-    else:
+    if graph.truth is None:
         del paths["truth"]
-    write_labels_csv(paths["labels"], graph.kinds())
     if graph.gps is not None:
         paths["gps"] = Path(base + ".gps.csv")
-        gps = graph.gps
-        write_gps_csv(paths["gps"], graph.ids[gps.node], gps.lat, gps.lon, gps.sigma_m)
+    with atomic_group():
+        write_g2o(paths["graph"], graph, dead_reckoning(graph))
+        if graph.truth is not None:
+            write_trajectory_csv(paths["truth"], graph.ids, graph.truth)
+        write_labels_csv(paths["labels"], graph.kinds())
+        if graph.gps is not None:
+            gps = graph.gps
+            write_gps_csv(paths["gps"], graph.ids[gps.node], gps.lat, gps.lon, gps.sigma_m)
     return paths
 
 

@@ -146,7 +146,9 @@ def build_edge_equations(
             edge_variance, graph.information, axis_length, cx[4], cy[4]
         )
         weight_x, weight_y = 1.0 / var_x, 1.0 / var_y
-    bad = ~np.isfinite(np.column_stack([*cx[:3], *cy[:3], weight_x, weight_y])).all(axis=1)
+        # the normal equations hold weight * |c|^2: that must be finite too
+        normal = [w * np.abs(c) ** 2 for w, cs in ((weight_x, cx), (weight_y, cy)) for c in cs[:3]]
+    bad = ~np.isfinite(np.column_stack([*cx[:3], *cy[:3], *normal])).all(axis=1)
     if bad.any():
         raise non_finite_error(graph, int(np.flatnonzero(bad)[0]), axis_length, form, eps_thres)
 
@@ -182,9 +184,10 @@ def non_finite_error(
     where = f" (line {lines[e]})" if lines is not None else ""
     return SolverInputError(
         f"linear: edge {ids[graph.i[e]]}-{ids[graph.j[e]]}{where} gives non-finite equation "
-        f"coefficients or weights with axis_length={axis_length!r}, equation_form={form}, "
-        f"eps_thres={eps_thres!r} (a virtual point exactly on i_x or i_y needs eps_thres > 0 "
-        "or equation_form=division_free; a huge axis_length overflows)"
+        f"coefficients (or weighted squares) with axis_length={axis_length!r}, "
+        f"equation_form={form}, eps_thres={eps_thres!r} (a virtual point exactly on i_x or "
+        "i_y needs eps_thres > 0 or equation_form=division_free; a measurement or axis_length "
+        "near the largest double overflows)"
     )
 
 

@@ -86,6 +86,9 @@ def factorize(M: sp.spmatrix, solver: Solver = "auto", what: str = "system") -> 
     if M.shape[0] == 0:
         return Factorization(backend, lambda b: np.zeros_like(b), 1.0)
     diag = M.diagonal().real
+    if not np.all(np.isfinite(diag)):
+        raise SolverError(f"{what} has {int(np.sum(~np.isfinite(diag)))} non-finite diagonal "
+                          "entries (an overflow in the equations)")
     if not np.all(diag > 0):
         raise SolverError(f"{what} is rank-deficient: {int(np.sum(diag <= 0))} unknowns appear in "
                           "no equation with a positive weight")

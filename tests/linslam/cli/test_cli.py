@@ -118,10 +118,13 @@ def test_solve_json_contract_and_eval(capsys, tmp_path):
     assert json.loads(text)["ate_rmse"] < 0.05
 
 
-def test_duplicates_refused_then_dropped(capsys, shared_data, tmp_path):
+def test_duplicates_kept_refused_or_dropped(capsys, shared_data, tmp_path):
     toro = str(shared_data / "intel_toro.graph")
     code, _, err = run_cli(capsys, "solve", toro, "--method", "gtsam-lm")
-    assert code == 2 and "22 duplicate edge(s)" in err
+    assert code == 0 and "22 exact duplicate edge(s)" in err and "warning" in err
+    code, _, err = run_cli(capsys, "solve", toro, "--method", "gtsam-lm", "--duplicates",
+                           "error")
+    assert code == 2 and "22 exact duplicate edge(s)" in err
     code, text, _ = run_cli(capsys, "solve", toro, "--method", "gtsam-lm", "--duplicates",
                             "drop", "--json")
     assert code == 0 and json.loads(text)["edges"] == 1505 - 22

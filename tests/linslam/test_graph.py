@@ -100,3 +100,32 @@ def test_kind_labels_override():
     assert EdgeKind.parse("outlier") == EdgeKind.OUTLIER
     with pytest.raises(ValueError):
         EdgeKind.parse("bogus")
+
+
+def test_ill_conditioned_information_is_named_with_its_condition_number():
+    i, j, z, info = chain()
+    info = info.copy()
+    info[2] = np.diag([1e12, 1.0, 1.0])
+    with pytest.raises(GraphError, match=r"ill-conditioned \(condition number 1e\+12") as err:
+        PoseGraph(4, i, j, z, info)
+    assert err.value.edge == 2 and "not positive definite" not in str(err.value)
+    info[2] = np.diag([1e11, 1.0, 1.0])  # below the limit: accepted
+    assert PoseGraph(4, i, j, z, info).n_edges == 3
+    info[2] = np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # eigenvalue -1
+    with pytest.raises(GraphError, match=r"not positive definite \(smallest eigenvalue -1\)"):
+        PoseGraph(4, i, j, z, info)
+
+
+def test_duplicates_name_the_edge_each_repeats_and_lines_follow_the_edges():
+    i, j, z, info = chain()
+    g = PoseGraph(4, np.r_[i, 1, 0], np.r_[j, 2, 1], np.r_[z, z[1:2], z[:1]],
+                  np.r_[info, info[1:2], info[:1]])
+    repeats, first = g.duplicates()
+    assert list(repeats) == [3, 4] and list(first) == [1, 0]
+    assert g.edge_lines() is None
+    g.remember_edge_lines(np.array([10, 11, 12, 20, 21]))
+    assert list(g.with_edges(np.array([0, 3])).edge_lines()) == [10, 20]
+    assert list(g.replace(name="x").edge_lines()) == [10, 11, 12, 20, 21]
+    assert g.replace(measurement=g.measurement + 1e-3).edge_lines() is None
+    with pytest.raises(GraphError, match="edge lines"):
+        g.remember_edge_lines(np.array([1, 2]))

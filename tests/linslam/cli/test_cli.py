@@ -120,7 +120,7 @@ def test_solve_json_contract_and_eval(capsys, tmp_path):
 
 def test_duplicates_kept_refused_or_dropped(capsys, shared_data, tmp_path):
     toro = str(shared_data / "intel_toro.graph")
-    code, _, err = run_cli(capsys, "solve", toro, "--method", "gtsam-lm")
+    code, _, err = run_cli(capsys, "solve", toro, "--method", "linear-best")
     assert code == 0 and "22 exact duplicate edge(s)" in err and "warning" in err
     code, _, err = run_cli(capsys, "solve", toro, "--method", "gtsam-lm", "--duplicates",
                            "error")

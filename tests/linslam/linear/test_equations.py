@@ -7,6 +7,7 @@ import pytest
 import scipy.sparse as sp
 
 from linslam import se2
+from linslam.errors import SolverInputError
 from linslam.linear.equations import (
     COINCIDES_X,
     COINCIDES_Y,
@@ -159,3 +160,31 @@ def test_count_coincident_sees_each_kind():
         g = graph_from_truth(truth, [0], [1])
         assert count_coincident(g, L) == expected
         assert count_coincident(g, 2 * L) == 0
+
+
+@pytest.mark.parametrize("L", [1.0, 3.0])
+def test_exact_coincidence_with_zero_threshold_is_refused_naming_the_edge(L):
+    """eps_thres = 0 leaves an exact coincidence to the ratio 0/0: refused, not solved."""
+    rng = np.random.default_rng(2)
+    g = coincident_graph(L, rng)
+    ids = np.arange(100, 100 + g.n_poses)
+    g = g.replace(vertex_ids=ids)
+    with np.errstate(all="raise"):  # no floating-point warning escapes the check
+        with pytest.raises(SolverInputError) as info:
+            build_edge_equations(g, L, "paper", eps_thres=0.0)
+    text = str(info.value)
+    e = int(np.flatnonzero(coincident_edges(g, L, eps=1e-12))[0])
+    assert f"edge {ids[g.i[e]]}-{ids[g.j[e]]} gives non-finite" in text and "\n" not in text
+    # the same graph with the default threshold, or the division-free form, is exact
+    v = true_virtual(g.truth, L)
+    assert np.abs(build_edge_equations(g, L, "paper") .matrix @ v).max() < 1e-9
+    assert np.abs(build_edge_equations(g, L, "division_free", 0.0).matrix @ v).max() < 1e-9
+
+
+def test_overflowing_weighted_squares_are_refused():
+    g = graph_from_truth(np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]), np.array([0, 1, 0]),
+                         np.array([1, 2, 2]))
+    meas = g.measurement.copy()
+    meas[1, 0] = 1e200  # finite, but |c|^2 overflows in the normal equations
+    with pytest.raises(SolverInputError, match="edge 1-2 gives non-finite"):
+        build_edge_equations(g.replace(measurement=meas), 1.0, "division_free")

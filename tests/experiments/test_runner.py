@@ -45,7 +45,7 @@ def test_run_resume_failed_rows_and_report(tmp_path):
     lm = frame[frame.method == "gtsam-lm"]
     assert (lm.status != "failed").all() and (lm.ate_rmse < 1.0).all()
     tiny = frame[frame.method == "ekf-tiny"]
-    assert (tiny.status == "failed").all() and tiny.error.str.contains("SolverError").all()
+    assert (tiny.status == "failed").all() and tiny.error.str.contains("SolverInputError").all()
     # resume: a removed trial is run again, the others are not touched
     trials = sorted((out / "trials").glob("*.json"))
     keep_mtime = trials[1].stat().st_mtime_ns

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 import numpy as np
@@ -46,9 +47,10 @@ def graph_info(graph: PoseGraph, axis_length: float = 1.0, eps: float = 1e-9) ->
 
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
-    if not args.axis_length > 0 or not args.eps >= 0:
-        raise InputError(f"--axis-length must be > 0 and --eps >= 0, got {args.axis_length}, "
-                         f"{args.eps}")
+    if not (math.isfinite(args.axis_length) and args.axis_length > 0):
+        raise InputError(f"--axis-length must be a finite number > 0, got {args.axis_length}")
+    if not (math.isfinite(args.eps) and args.eps >= 0):
+        raise InputError(f"--eps must be a finite number >= 0, got {args.eps}")
     facts = graph_info(graph, args.axis_length, args.eps)
     if args.json:
         print_json(facts)

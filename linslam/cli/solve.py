@@ -62,8 +62,10 @@ class OutputPaths:
 
 def output_paths(output: str | None) -> OutputPaths | None:
     """The files of `-o`, checked before the solve: writable, and not one and the same file."""
-    if not output:
+    if output is None:
         return None
+    if not output.strip():
+        raise InputError("-o: the output path is empty")
     paths = OutputPaths(Path(output), Path(output).with_suffix(".json"))
     if resolve_target(paths.estimate).absolute() == resolve_target(paths.summary).absolute():
         raise InputError(

@@ -454,3 +454,24 @@ def test_method_list_needs_no_graph(capsys):
     code, out, err = run_cli(capsys, "solve", "--method", "gtsam-lm")
     assert code == 2
     one_error_line(err, "graph file is missing", "solve --method list")
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--axis-length", "inf"], "--axis-length must be a finite number > 0, got inf"),
+        (["--axis-length", "0"], "--axis-length must be a finite number > 0, got 0.0"),
+        (["--eps", "nan"], "--eps must be a finite number >= 0, got nan"),
+    ],
+)
+def test_info_refuses_meaningless_values(capsys, tmp_path, args, needle):
+    code, out, err = run_cli(capsys, "info", graph_file(tmp_path), *args)
+    assert code == 2 and out == ""
+    one_error_line(err, needle)
+
+
+def test_empty_output_path_is_refused(capsys, tmp_path):
+    code, out, err = run_cli(capsys, "solve", graph_file(tmp_path), "--method", "linear", "-o",
+                             "")
+    assert code == 2 and out == ""
+    one_error_line(err, "-o: the output path is empty")

@@ -87,11 +87,14 @@ def apply_duplicate_policy(
     read them, and prints one warning line on stderr; "keep" keeps them silently; "drop"
     keeps the first of each; "error" refuses the graph naming the lines.
     """
-    if policy == "keep" or len(graph.duplicate_edges()) == 0:
+    if policy == "keep":
+        return graph
+    repeats = graph.duplicate_edges()
+    if len(repeats) == 0:
         return graph
     if policy == "drop":
         keep = np.ones(graph.n_edges, dtype=bool)
-        keep[graph.duplicate_edges()] = False
+        keep[repeats] = False
         return graph.with_edges(keep)
     what = describe_duplicates(graph)
     if policy == "error":
@@ -113,22 +116,13 @@ def print_json(obj: dict[str, Any]) -> None:
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    return _int_at_least(text, 1)
-
-
-def non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    return _int_at_least(text, 0)
-
-
-def _int_at_least(text: str, low: int) -> int:
+    """argparse type: an integer >= 1 (`--jobs`)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < low:
-        raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
     return value
 
 

@@ -66,7 +66,10 @@ def output_paths(output: str | None) -> OutputPaths | None:
         return None
     if not output.strip():
         raise InputError("-o: the output path is empty")
-    paths = OutputPaths(Path(output), Path(output).with_suffix(".json"))
+    try:
+        paths = OutputPaths(Path(output), Path(output).with_suffix(".json"))
+    except ValueError:  # ".", "/", "..": no file name to put a suffix on
+        raise InputError(f"-o {output}: not a file name") from None
     if resolve_target(paths.estimate).absolute() == resolve_target(paths.summary).absolute():
         raise InputError(
             f"-o {output}: the estimate and its summary ({paths.summary.name}) would be the same "

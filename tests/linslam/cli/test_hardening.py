@@ -470,8 +470,13 @@ def test_info_refuses_meaningless_values(capsys, tmp_path, args, needle):
     one_error_line(err, needle)
 
 
-def test_empty_output_path_is_refused(capsys, tmp_path):
+@pytest.mark.parametrize(
+    "output, needle",
+    [("", "-o: the output path is empty"), (".", "-o .: not a file name"),
+     ("/", "-o /: not a file name"), ("..", "..: cannot write: is a directory")],
+)
+def test_output_paths_that_name_no_file_are_refused(capsys, tmp_path, output, needle):
     code, out, err = run_cli(capsys, "solve", graph_file(tmp_path), "--method", "linear", "-o",
-                             "")
+                             output)
     assert code == 2 and out == ""
-    one_error_line(err, "-o: the output path is empty")
+    one_error_line(err, needle)

@@ -10,6 +10,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal, get_args
 
+from linslam.config import check_fields
+
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
 ScaleTerms = Literal["J1+J2", "J1", "J2"]
@@ -19,6 +21,12 @@ SolverName = Literal["auto", "cholmod", "scipy"]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
 GpsWeighting = Literal["paper", "per-fix"]
 GpsProjection = Literal["local", "utm"]
+
+
+MAX_AXIS_LENGTH = 1e12
+"""Largest axis_length accepted. The equations carry a translation t only within the rounding
+of z = t + L r (about 1e-16 L), so at L = 1e12 translations below 1e-4 units are already
+lost, and far larger L overflow (L^2 in the scale polynomial)."""
 
 
 @dataclass(frozen=True)
@@ -137,10 +145,11 @@ class LinearConfig:
     """Seed of Procedure 6's random draws (the same seed gives the same triangles)."""
 
     def __post_init__(self) -> None:
-        if not self.axis_length > 0:
-            raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
-        if not self.eps_thres >= 0:
-            raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
+        check_fields(self, positive=("axis_length",), non_negative=("eps_thres",))
+        if self.axis_length > MAX_AXIS_LENGTH:
+            raise ValueError(
+                f"axis_length must be at most {MAX_AXIS_LENGTH:g}, got {self.axis_length!r}"
+            )
         if self.anchor is not None and self.anchor < 0:
             raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
         if self.delta_req < 0 or self.f_max < 0:

@@ -1,39 +1,65 @@
-"""Experiment specification: the TOML schema and its expansion into trials.
+"""Experiment specification: the TOML schema, its validation and its expansion into trials.
 
 ```toml
-name = "small"
-seeds = [0, 1, 2]                 # one graph per seed for generated kinds
+name = "noise"                    # default: the file's stem
+section = "noise"                 # report section: see SECTIONS
+description = "one line for the report"
+seeds = [0, 1, 2]                 # one graph per seed for generated kinds (default [0])
+timing = false                    # true: trials run serially, each in a fresh child process
+optimum = false                   # default of every graph's `optimum` (see below)
 
-[[graphs]]                        # generated: any `linslam generate` kind and its options
-label = "manhattan-500"
+[quick]                           # `linslam run CONFIG --quick`
+seeds = [0]
+graph_options = { n = 100 }       # merged into every generated graph's options
+methods = ["linear-best"]         # keep only these method labels (base or full label)
+graphs = ["manhattan"]            # keep only these graph labels (base or full label)
+sweep = { noise_t = [0.05] }      # replaces these sweep lists wherever they are swept
+parts = ["c1"]                    # (top level only) keep only these parts
+
+[[graphs]]                        # generated: a generator kind and its options
+label = "manhattan"               # default: the kind
 kind = "manhattan"
 n = 500
-noise_t = 0.05
+sweep = { noise_t = [0.01, 0.05] }    # cartesian over keys: "manhattan/noise_t=0.05"
+optimum = true                    # also f* = best-known optimum (several LM runs; cached)
 
-[[graphs]]                        # a real file, read from LINSLAM_DATA (or an absolute path)
-label = "intel"
-file = "intel.g2o"                # accuracy against the GTSAM LM optimum
+[[graphs]]                        # a real file, read from the data directory (or absolute)
+label = "intel"                   # default: the file's stem
+file = "intel.g2o"                # optimum defaults to true for files
+optional = true                   # a missing file skips this graph instead of an error
 
 [[methods]]
-name = "linear-paper"
-[[methods]]
-name = "linear"
-label = "linear-L10"
-set = { axis_length = 10 }        # the back-end's config fields, as `--set`
+name = "linear"                   # a registered method
+label = "linear-L"                # default: the name
+set = { equation_form = "division_free" }   # the back-end's config fields, typed
+sweep = { axis_length = [1, 10] } # label "linear-L/axis_length=10"
+
+[[parts]]                         # optional sub-experiments; each may give name (required),
+name = "c1"                       # description, seeds, timing, optimum, quick, graphs, methods;
+                                  # what a part leaves out it takes from the top level
 ```
 
-A trial is one (graph, seed, method); its id is a hash of its resolved description, so a
+Validation happens before anything runs: an unknown key anywhere, an unknown method, generator
+kind, generator option or method config field (or a value the field's type refuses), a
+duplicate label, an empty or repeated seed list, an empty sweep list: each an `InputError` naming
+the key and the file. Several sweep keys expand as a cartesian product in the order written,
+labelled "base/k1=v1,k2=v2". With `quick` the variant is "quick", which is part of every trial's
+hash: quick trials never mix with (or reuse) full ones, even in the same results folder.
+
+A trial is one (part, graph, seed, method); its id is a hash of its resolved description, so a
 results folder can be resumed and a changed spec never reuses a stale result.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from linslam.errors import InputError
 
@@ -42,19 +68,38 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+Variant = Literal["full", "quick"]
+
+SECTIONS = ("reproduce", "ablate-thresholds", "ablate-gps-triangles", "knobs", "noise",
+            "outliers", "scaling", "initialization", "real")
+"""Report section kinds a config may name."""
+
+DEFAULT_PART = "main"
+"""The `part` of every trial of a config without [[parts]]."""
+
 
 @dataclass(frozen=True)
 class GraphSpec:
     """One input graph: a generator kind with options, or a real file."""
 
     label: str
-    """Name of the graph in tables."""
+    """Full label in tables (the base label plus the swept values)."""
+    base: str
+    """Label before the sweep."""
     kind: str | None = None
     """Generator kind (manhattan, intel, resimulate:intel, ...); None for a file."""
     file: str | None = None
     """Real graph file, relative to the data directory or absolute."""
-    options: dict[str, Any] = field(default_factory=dict)
-    """Generator options (n, noise_t, noise_r, gps_every, gps_sigma, outliers, ...)."""
+    options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """Generator options (typed as the generator's fields), swept values included."""
+    optimum: bool = False
+    """Also compute the best-known optimum f* (default: true for files, false otherwise)."""
+    optional: bool = False
+    """A missing file skips the graph instead of stopping the run."""
+
+    def describe(self) -> dict[str, Any]:
+        return {"graph": self.label, "graph_base": self.base, "kind": self.kind,
+                "file": self.file, "options": dict(self.options), "optimum": self.optimum}
 
 
 @dataclass(frozen=True)
@@ -62,16 +107,27 @@ class MethodSpec:
     """One back-end variant."""
 
     label: str
-    """Name of the variant in tables."""
+    """Full label in tables (the base label plus the swept values)."""
     name: str
     """Registered method name."""
-    overrides: dict[str, str] = field(default_factory=dict)
-    """Config fields to set, as `--set` strings."""
+    settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """Config fields to set, typed as written (swept values included)."""
+    base: str = ""
+    """Label before the sweep (default: label)."""
+
+    @property
+    def overrides(self) -> dict[str, str]:
+        """The settings as `--set` strings, for `Method.config`."""
+        return {k: as_set_string(v) for k, v in self.settings.items()}
+
+    def describe(self) -> dict[str, Any]:
+        return {"method": self.label, "method_base": self.base or self.label,
+                "method_name": self.name, "settings": dict(self.settings)}
 
 
 @dataclass(frozen=True)
 class Trial:
-    """One run: a graph (with seed) and a method variant."""
+    """One run: a graph (with seed) and a method variant, in a part of an experiment."""
 
     graph: GraphSpec
     """The input graph."""
@@ -79,13 +135,19 @@ class Trial:
     """Seed of the generated graph (0 for files)."""
     method: MethodSpec
     """The back-end variant."""
+    experiment: str = ""
+    """Name of the experiment."""
+    part: str = DEFAULT_PART
+    """Name of the part."""
+    timing: bool = False
+    """Run alone in a fresh child process with BLAS on one thread, peak RSS recorded."""
+    variant: Variant = "full"
+    """The full config or its quick variant."""
 
     def describe(self) -> dict[str, Any]:
-        return {
-            "graph": self.graph.label, "kind": self.graph.kind, "file": self.graph.file,
-            "options": self.graph.options, "seed": self.seed, "method": self.method.label,
-            "method_name": self.method.name, "overrides": self.method.overrides,
-        }
+        return {"experiment": self.experiment, "part": self.part, "variant": self.variant,
+                "timing": self.timing, "seed": self.seed,
+                **self.graph.describe(), **self.method.describe()}
 
     @property
     def trial_id(self) -> str:
@@ -94,68 +156,94 @@ class Trial:
 
 
 @dataclass(frozen=True)
+class PartSpec:
+    """A sub-experiment: graphs x seeds x methods."""
+
+    name: str
+    """Name of the part (`part` column); "main" for a config without [[parts]]."""
+    graphs: tuple[GraphSpec, ...]
+    """Input graphs, sweeps expanded."""
+    methods: tuple[MethodSpec, ...]
+    """Back-end variants, sweeps expanded."""
+    seeds: tuple[int, ...]
+    """Seeds for generated graphs."""
+    timing: bool = False
+    """Trials run one at a time, each in a fresh child process (see Trial.timing)."""
+    description: str = ""
+    """One line for the report."""
+
+
+@dataclass(frozen=True)
 class ExperimentSpec:
-    """A parsed experiment TOML."""
+    """A parsed, validated and expanded experiment TOML."""
 
     name: str
     """Experiment name."""
-    graphs: tuple[GraphSpec, ...]
-    """Input graphs."""
-    methods: tuple[MethodSpec, ...]
-    """Back-end variants."""
-    seeds: tuple[int, ...]
-    """Seeds for generated graphs."""
+    parts: tuple[PartSpec, ...]
+    """The sub-experiments (one, "main", without [[parts]])."""
+    section: str = ""
+    """Report section kind (one of SECTIONS), "" when not given."""
+    description: str = ""
+    """One line for the report."""
     source: str = ""
     """The TOML file it came from."""
+    variant: Variant = "full"
+    """"quick" when parsed with quick=True."""
+
+    @property
+    def graphs(self) -> tuple[GraphSpec, ...]:
+        """Every graph of every part (first occurrence of each label per part)."""
+        return tuple(g for p in self.parts for g in p.graphs)
+
+    @property
+    def methods(self) -> tuple[MethodSpec, ...]:
+        """Every method variant of every part."""
+        return tuple(m for p in self.parts for m in p.methods)
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The union of the parts' seeds, in order."""
+        return tuple(dict.fromkeys(s for p in self.parts for s in p.seeds))
 
     def trials(self) -> list[Trial]:
         out = []
-        for g in self.graphs:
-            for seed in (self.seeds if g.kind is not None else (0,)):
-                for m in self.methods:
-                    out.append(Trial(g, seed, m))
+        for p in self.parts:
+            for g in p.graphs:
+                for seed in (p.seeds if g.kind is not None else (0,)):
+                    for m in p.methods:
+                        out.append(Trial(g, seed, m, self.name, p.name, p.timing, self.variant))
         return out
 
-
-def _str_dict(d: Any, where: str, source: str) -> dict[str, str]:
-    if not isinstance(d, dict):
-        raise InputError(f"{where}: expected a table", source=source)
-    return {str(k): (str(v).lower() if isinstance(v, bool) else str(v)) for k, v in d.items()}
-
-
-def parse_spec(data: dict[str, Any], source: str = "") -> ExperimentSpec:
-    """Validate a TOML document into an `ExperimentSpec`."""
-    graphs = []
-    for k, g in enumerate(data.get("graphs", [])):
-        if not isinstance(g, dict):
-            raise InputError(f"graphs[{k}]: expected a table", source=source)
-        g = dict(g)
-        kind, file = g.pop("kind", None), g.pop("file", None)
-        if (kind is None) == (file is None):
-            raise InputError(f"graphs[{k}]: give exactly one of kind or file", source=source)
-        label = str(g.pop("label", kind or Path(str(file)).stem))
-        graphs.append(GraphSpec(label, kind, file, g))
-    methods = []
-    for k, m in enumerate(data.get("methods", [])):
-        if not isinstance(m, dict) or "name" not in m:
-            raise InputError(f"methods[{k}]: expected a table with a name", source=source)
-        overrides = _str_dict(m.get("set", {}), f"methods[{k}].set", source)
-        methods.append(MethodSpec(str(m.get("label", m["name"])), str(m["name"]), overrides))
-    if not graphs or not methods:
-        raise InputError("an experiment needs at least one [[graphs]] and one [[methods]]",
-                         source=source)
-    labels = [m.label for m in methods]
-    if len(set(labels)) != len(labels):
-        raise InputError("method labels must be unique (give each variant a label)", source=source)
-    seeds = data.get("seeds", [0])
-    if not isinstance(seeds, list) or not all(isinstance(s, int) for s in seeds):
-        raise InputError("seeds: expected a list of integers", source=source)
-    return ExperimentSpec(str(data.get("name", Path(source).stem)), tuple(graphs), tuple(methods),
-                          tuple(seeds), source)
+    def resolved(self) -> dict[str, Any]:
+        """The expanded experiment as JSON-ready data (written to `spec.json`)."""
+        return {
+            "name": self.name, "section": self.section, "description": self.description,
+            "source": self.source, "variant": self.variant,
+            "parts": [{"name": p.name, "description": p.description, "seeds": list(p.seeds),
+                       "timing": p.timing, "graphs": [g.describe() for g in p.graphs],
+                       "methods": [m.describe() for m in p.methods]} for p in self.parts],
+        }
 
 
-def load_spec(path: str | Path) -> ExperimentSpec:
-    """Read and validate an experiment TOML."""
+def as_set_string(v: Any) -> str:
+    """A typed TOML value as the `--set` string the config parser reads."""
+    return str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def parse_spec(data: dict[str, Any], source: str = "", quick: bool = False,
+               check: bool = True) -> ExperimentSpec:
+    """Validate a TOML document into an `ExperimentSpec` (its quick variant with `quick`).
+
+    `check` also validates method names and their config fields against the registry
+    (generator kinds and options are always checked).
+    """
+    from experiments._spec_parse import parse_document
+
+    return parse_document(data, source, quick, check)
+
+
+def load_spec(path: str | Path, quick: bool = False, check: bool = True) -> ExperimentSpec:
+    """Read and validate an experiment TOML (its quick variant with `quick`)."""
     p = Path(path)
     if not p.exists():
         raise InputError("no such file", source=str(path))
@@ -165,4 +253,4 @@ def load_spec(path: str | Path) -> ExperimentSpec:
         raise InputError("not valid UTF-8", source=str(path)) from None
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"invalid TOML: {err}", source=str(path)) from None
-    return parse_spec(data, str(path))
+    return parse_spec(data, str(path), quick=quick, check=check)

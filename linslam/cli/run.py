@@ -1,21 +1,46 @@
-"""`linslam run CONFIG.toml -o RESULTS_DIR`: run an experiment (see experiments/)."""
+"""`linslam run CONFIG.toml -o RESULTS_DIR`: run (or resume) an experiment (see experiments/).
+
+The config is validated in full before any trial runs (a bad key, method or kind is exit 2).
+Progress goes to stderr (a tqdm bar on a terminal); stdout gets one line per finished trial and
+then the path of `results.csv`. When stdout is closed early (`linslam run ... | head -1`) the
+run carries on without it and still writes every trial and the results tables.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+from linslam.errors import InputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run an experiment config into a results directory")
     p.add_argument("config", help="experiment TOML")
     p.add_argument("-o", "--output", required=True, help="results directory (resumable)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel trials (default 1)")
-    p.add_argument("--scheduler", help="dask.distributed scheduler address")
+    p.add_argument("--quick", action="store_true",
+                   help="run the [quick] variant (its trials hash apart from the full ones)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="parallel trials in a local process pool (default 1); BLAS is pinned to "
+                        "one thread per worker")
+    p.add_argument("--scheduler", help="run the trials on this dask.distributed scheduler "
+                                       "(needs the `dask` extra)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run again the trials whose status is failed")
+    p.add_argument("--optimum-cache",
+                   help="folder of the best-known optimum cache (default: the user cache)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from experiments.runner import run_experiment
+    from experiments.spec import load_spec
 
-    run_experiment(args.config, args.output, jobs=args.jobs, scheduler=args.scheduler)
+    if args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: expected at least 1")
+    spec = load_spec(args.config, quick=args.quick)
+    progress = not args.no_progress and sys.stderr.isatty()
+    run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,
+                   progress=progress)
     return 0

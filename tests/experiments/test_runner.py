@@ -30,7 +30,7 @@ def test_spec_errors(tmp_path):
         load_spec(bad)
     with pytest.raises(InputError, match="exactly one of kind or file"):
         parse_spec({"graphs": [{"label": "x"}], "methods": [{"name": "gtsam-lm"}]})
-    with pytest.raises(InputError, match="unique"):
+    with pytest.raises(InputError, match="duplicate method label"):
         parse_spec({"graphs": [{"kind": "manhattan"}],
                     "methods": [{"name": "gtsam-lm"}, {"name": "gtsam-lm"}]})
 

@@ -1,185 +1,265 @@
-"""The experiment runner: trials -> one JSON file each -> a tidy `results.csv`.
+"""The experiment runner: a spec's trials -> one record and estimate each -> tidy tables.
 
-Every trial is written atomically, with its resolved back-end config, to
-`RESULTS_DIR/trials/<trial_id>.json` as soon as it ends;
-a failed trial is a row with its error, not a crash. Running the same spec into the same folder
-again skips the trials already there, so a stopped sweep resumes where it was. `results.csv`
-(one row per trial) and `spec.json` (the resolved experiment) are rewritten atomically at the end.
+`run_experiment(spec, out_dir)` runs every trial not yet done in `out_dir` (see
+`experiments.results` for the folder's layout and what counts as done), so a stopped run, even
+one killed with SIGKILL, resumes where it was, and a damaged trial file is run again. Each trial
+is written atomically as soon as it ends: its files first, its JSON record last.
 
-Accuracy: against ground truth for generated graphs; for real files against the GTSAM LM
-optimum, computed once per file and cached in `RESULTS_DIR/references/`. `cost_ratio` is the
-cost under the graph's information divided by `cost_ref`: the LM optimum's cost for real files,
-the cost of the ground truth for generated graphs (below 1 is normal there: the optimum fits
-the noise).
+Where trials run:
+- serially in this process (`jobs=1`), BLAS limited to one thread (threadpoolctl);
+- in a local process pool (`jobs=N`), each worker's BLAS limited to one thread;
+- on a Dask distributed cluster (`scheduler=ADDRESS`; the `dask` extra); the workers send back
+  the records and file texts and this process writes them, so no shared filesystem is needed;
+- trials of a `timing = true` part never run beside another trial: after all other trials, one
+  at a time, each in a fresh child process (spawned) with BLAS on one thread, their peak RSS
+  recorded (`peak_rss_mb`, and `base_rss_mb`: the child's RSS after importing the back-ends).
+  They run on this machine even with a scheduler.
+
+`echo=True` prints one line per finished trial and the path of results.csv on stdout; when stdout
+is closed early (`linslam run ... | head -1`) the run carries on silently and writes everything.
 """
 
 from __future__ import annotations
 
 import json
-import time
+import multiprocessing
+import os
+import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from experiments.spec import ExperimentSpec, GraphSpec, Trial, load_spec
-from linslam.cost import graph_cost
+from experiments.results import collect_results, read_trial, write_results
+from experiments.spec import ExperimentSpec, Trial, load_spec
+from experiments.trial import base_row, execute_trial, resolve_file
 from linslam.errors import InputError
-from linslam.graph import PoseGraph
 from linslam.io.atomic import atomic_write
-from linslam.metrics import trajectory_error
 
-COLUMNS = (
-    "experiment", "trial_id", "graph", "seed", "method", "method_name", "overrides",
-    "poses", "edges", "ate_rmse", "ate_max", "rot_rmse", "ate_rmse_sim2", "scale_error",
-    "cost", "cost_ref", "cost_ratio", "setup_s", "solve_s", "total_s", "iterations",
-    "status", "error",
-)
+Output = dict[str, Any]
 
 
-def resolve_file(name: str) -> Path:
-    """A real graph file: absolute, or relative to the data directory."""
-    p = Path(name)
-    if p.is_absolute() or p.exists():
-        return p
-    from datasets.registry import data_dir
+@dataclass(frozen=True)
+class RunResult:
+    """What a run left in its folder."""
 
-    return Path(data_dir()) / name
+    results_csv: Path
+    """The tidy table (CSV)."""
+    results_parquet: Path
+    """The same table (Parquet)."""
+    trials: int
+    """Trials in the spec (after skipping optional missing files)."""
+    ran: int
+    """Trials run this time (the others were already done)."""
+    failed: int
+    """Trials whose status is failed."""
+    missing: tuple[str, ...]
+    """Trials without a valid record (a worker died); run again to complete them."""
 
-
-def build_graph(spec: GraphSpec, seed: int) -> PoseGraph:
-    """The input graph of a trial."""
-    if spec.file is not None:
-        from linslam.io import read_graph
-
-        path = resolve_file(spec.file)
-        if not path.exists():
-            raise InputError("data set file not found (run `linslam datasets fetch`)",
-                             source=str(path))
-        return read_graph(path)
-    from datasets.generate import config_from_cli, generate
-
-    assert spec.kind is not None
-    return generate(config_from_cli(kind=spec.kind, seed=seed, **spec.options))
+    @property
+    def ok(self) -> bool:
+        return not self.missing
 
 
-def reference_poses(graph: PoseGraph, cache: Path) -> np.ndarray:
-    """The GTSAM LM optimum of a real graph (cached as a trajectory CSV)."""
-    from datasets.resimulate import reference_optimum
-    from linslam.io import read_trajectory_csv, write_trajectory_csv
+class _Echo:
+    """Lines on stdout that stop (and never stop the run) when the reader goes away."""
 
-    if cache.exists():
-        _, poses = read_trajectory_csv(cache)
-        if len(poses) == graph.n_poses:
-            return poses
-    poses = reference_optimum(graph)
-    write_trajectory_csv(cache, graph.ids, poses)
-    return poses
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def line(self, text: str) -> None:
+        if not self.enabled:
+            return
+        try:
+            sys.stdout.write(text + "\n")
+            sys.stdout.flush()
+        except BrokenPipeError:
+            self.enabled = False
+            # later writes (and the interpreter's final flush) go to /dev/null
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
 
 
-def run_trial(trial: Trial, experiment: str, out_dir: str) -> dict[str, Any]:
-    """Run one trial; never raises for bad input or a failing back-end: the row says why."""
+def _runnable(spec: ExperimentSpec) -> list[Trial]:
+    """The spec's trials; a missing real file is an error, or skipped when optional."""
+    trials = spec.trials()
+    missing = {}
+    for g in spec.graphs:
+        if g.file is not None and not resolve_file(g.file).exists():
+            if not g.optional:
+                raise InputError(f"graph {g.label!r}: data set file not found (run `linslam "
+                                 "datasets fetch`, or mark the graph optional)",
+                                 source=str(resolve_file(g.file)))
+            missing[g.label] = g.file
+    for label, file in missing.items():
+        print(f"linslam run: skipping graph {label!r}: {file} not found", file=sys.stderr)
+    return [t for t in trials if t.graph.label not in missing]
+
+
+def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str | None:
+    """spec.json (with resolved back-end configs), config.toml and env.json; returns the commit."""
+    from experiments.environment import environment
+    from linslam.config import to_dict
     from linslam.methods import get_method
 
-    row: dict[str, Any] = {c: None for c in COLUMNS}
-    row.update(experiment=experiment, trial_id=trial.trial_id, graph=trial.graph.label,
-               seed=trial.seed, method=trial.method.label, method_name=trial.method.name,
-               overrides=json.dumps(trial.method.overrides, sort_keys=True))
+    resolved = spec.resolved()
+    for part, data in zip(spec.parts, resolved["parts"], strict=True):
+        for m, entry in zip(part.methods, data["methods"], strict=True):
+            entry["config"] = to_dict(get_method(m.name).config(m.overrides))
+    resolved["trials"] = [t.describe() | {"trial_id": t.trial_id} for t in trials]
+    (out / "trials").mkdir(parents=True, exist_ok=True)
+    with atomic_write(out / "spec.json") as fh:
+        json.dump(resolved, fh, indent=1)
+    source = Path(spec.source) if spec.source else None
+    if source is not None and source.is_file():
+        with atomic_write(out / "config.toml") as fh:
+            fh.write(source.read_text(encoding="utf-8"))
+    env = environment()
+    with atomic_write(out / "env.json") as fh:
+        json.dump(env, fh, indent=1)
+    commit = env["git"]["commit"]
+    return f"{commit}{'+dirty' if env['git']['dirty'] else ''}" if commit else None
+
+
+def _store(out: Path, output: Output, commit: str | None) -> dict[str, Any]:
+    """Write a trial's files (graph files once), then its JSON record; returns its row."""
+    for rel, text in output["files"].items():
+        path = out / rel
+        if rel.startswith("graphs/") and path.exists() and path.stat().st_size > 0:
+            continue
+        with atomic_write(path) as fh:
+            fh.write(text)
+    record = output["record"]
+    record["row"]["commit"] = commit
+    with atomic_write(out / "trials" / f"{record['trial_id']}.json") as fh:
+        json.dump(record, fh, indent=1)
+    return dict(record["row"])
+
+
+# ---------------------------------------------------------------- where trials run
+
+
+def _serial(todo: list[Trial], section: str, cache: str | None) -> Iterator[Output]:
+    for trial in todo:
+        yield execute_trial(trial, section, cache)
+
+
+def _pool(todo: list[Trial], jobs: int, section: str, cache: str | None) -> Iterator[Output]:
+    context = multiprocessing.get_context("spawn")  # no forked BLAS/GTSAM thread state
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        futures = [pool.submit(execute_trial, t, section, cache) for t in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _dask(todo: list[Trial], address: str, section: str, cache: str | None) -> Iterator[Output]:
     try:
-        graph = build_graph(trial.graph, trial.seed)
-        row.update(poses=graph.n_poses, edges=graph.n_edges)
-        if graph.truth is not None:
-            ref, cost_ref = graph.truth, None
-        else:
-            ref_path = Path(out_dir) / "references" / f"{trial.graph.label}.csv"
-            ref = reference_poses(graph, ref_path)
-            cost_ref = graph_cost(graph, ref)
-        method = get_method(trial.method.name)
-        est = method.solve(graph, method.config(trial.method.overrides))
-        err = trajectory_error(est.poses, ref)
-        sim = trajectory_error(est.poses, ref, with_scale=True)
-        cost = graph_cost(graph, est.poses)
-        if cost_ref is None and graph.truth is not None:
-            cost_ref = graph_cost(graph, graph.truth)
-        row.update(
-            ate_rmse=err.ate_rmse, ate_max=err.ate_max, rot_rmse=err.rot_rmse,
-            ate_rmse_sim2=sim.ate_rmse, scale_error=abs(sim.scale - 1.0), cost=cost,
-            cost_ref=cost_ref, cost_ratio=cost / cost_ref if cost_ref else None,
-            setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,
-            iterations=est.iterations, status=est.status,
-        )
-        row["config"] = est.config  # the resolved config, kept in the trial's JSON file
-    except Exception as err:  # a failed trial is a row with its error
-        row.update(status="failed", error=f"{type(err).__name__}: {' '.join(str(err).split())}")
-    return row
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise InputError("--scheduler needs dask.distributed (pip install 'linslam[dask]')"
+                         ) from None
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError) as err:
+        raise InputError(f"--scheduler {address}: cannot connect ({err})") from None
+    try:
+        futures = [client.submit(execute_trial, t, section, cache, pure=False,
+                                 key=f"trial-{t.trial_id}") for t in todo]
+        for fut in dask_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
 
 
-def _write_row(out: Path, row: dict[str, Any]) -> None:
-    with atomic_write(out / "trials" / f"{row['trial_id']}.json") as fh:
-        json.dump(row, fh, indent=1, default=float)
+def _timing_child(trial: Trial, section: str, cache: str | None, conn: Any) -> None:
+    conn.send(execute_trial(trial, section, cache))
+    conn.close()
 
 
-def collect(out_dir: str | Path) -> list[dict[str, Any]]:
-    """Every trial row written so far."""
-    rows = []
-    for p in sorted((Path(out_dir) / "trials").glob("*.json")):
-        rows.append(json.loads(p.read_text(encoding="utf-8")))
-    return rows
+def _timed(todo: list[Trial], section: str, cache: str | None) -> Iterator[Output]:
+    """Each trial alone, in a fresh child process."""
+    context = multiprocessing.get_context("spawn")
+    for trial in todo:
+        receive, send = context.Pipe(duplex=False)
+        child = context.Process(target=_timing_child, args=(trial, section, cache, send))
+        child.start()
+        send.close()
+        try:
+            output = receive.recv()
+        except EOFError:
+            output = None
+        child.join()
+        if output is None:  # the child died (killed, out of memory): a failed row
+            row = base_row(trial, section) | {
+                "status": "failed", "estimate_file": None,
+                "error": f"ChildProcessError: trial process exited with code {child.exitcode}"}
+            from experiments.results import SCHEMA
+
+            output = {"record": {"schema": SCHEMA, "trial_id": trial.trial_id, "row": row,
+                                 "trial": trial.describe(), "traceback": None}, "files": {}}
+        yield output
 
 
-def write_results_csv(out_dir: str | Path, rows: list[dict[str, Any]]) -> Path:
-    """`results.csv`, atomically."""
-    import pandas as pd
-
-    path = Path(out_dir) / "results.csv"
-    frame = pd.DataFrame(rows, columns=list(COLUMNS))
-    with atomic_write(path) as fh:
-        frame.to_csv(fh, index=False)
-    return path
+# ---------------------------------------------------------------- the run
 
 
 def run_experiment(
     config: str | Path | ExperimentSpec, out_dir: str | Path, jobs: int = 1,
-    scheduler: str | None = None, progress: bool = True,
-) -> Path:
-    """Run (or resume) an experiment into `out_dir`; returns the path of results.csv."""
-    spec = config if isinstance(config, ExperimentSpec) else load_spec(config)
+    scheduler: str | None = None, progress: bool = False, retry_failed: bool = False,
+    optimum_cache: str | None = None, echo: bool = False, quick: bool = False,
+) -> RunResult:
+    """Run (or resume) an experiment into `out_dir`; see the module docstring."""
+    spec = config if isinstance(config, ExperimentSpec) else load_spec(config, quick=quick)
     out = Path(out_dir)
-    (out / "trials").mkdir(parents=True, exist_ok=True)
-    with atomic_write(out / "spec.json") as fh:
-        json.dump({"name": spec.name, "source": spec.source, "seeds": spec.seeds,
-                   "trials": [t.describe() | {"trial_id": t.trial_id} for t in spec.trials()]},
-                  fh, indent=1)
-    done = {p.stem for p in (out / "trials").glob("*.json")}
-    todo = [t for t in spec.trials() if t.trial_id not in done]
-    if progress:
-        print(f"{spec.name}: {len(todo)} of {len(spec.trials())} trials to run", flush=True)
-    start = time.perf_counter()
-    if scheduler is not None:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise InputError(
-                "--scheduler needs dask.distributed (pip install distributed)"
-            ) from None
-        client = Client(scheduler)
-        futures = [client.submit(run_trial, t, spec.name, str(out), pure=False) for t in todo]
-        for fut in futures:
-            _write_row(out, fut.result())
-    elif jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            pending = [pool.submit(run_trial, t, spec.name, str(out)) for t in todo]
-            for fut in as_completed(pending):
-                _write_row(out, fut.result())
-    else:
-        for k, trial in enumerate(todo):
-            row = run_trial(trial, spec.name, str(out))
-            _write_row(out, row)
-            if progress:
-                print(f"[{k + 1}/{len(todo)}] {trial.graph.label} seed {trial.seed} "
-                      f"{trial.method.label}: {row['status']} ate={row['ate_rmse']} "
-                      f"({time.perf_counter() - start:.1f} s)", flush=True)
-    by_id = {r["trial_id"]: r for r in collect(out)}
-    ordered = [by_id[t.trial_id] for t in spec.trials() if t.trial_id in by_id]  # spec order
-    return write_results_csv(out, ordered)
+    trials = _runnable(spec)
+    commit = _write_folder(spec, trials, out)
+
+    def needed(t: Trial) -> bool:
+        record = read_trial(out, t.trial_id)
+        return record is None or (retry_failed and record["row"]["status"] == "failed")
+
+    todo = [t for t in trials if needed(t)]
+    timed = [t for t in todo if t.timing]
+    others = [t for t in todo if not t.timing]
+    stdout = _Echo(echo)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), desc=spec.name, unit="trial", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    if not progress:
+        print(f"{spec.name}: {len(todo)} of {len(trials)} trials to run", file=sys.stderr)
+    ran = 0
+    try:
+        if scheduler is not None:
+            runs = _dask(others, scheduler, spec.section, optimum_cache)
+        elif jobs > 1:
+            runs = _pool(others, jobs, spec.section, optimum_cache)
+        else:
+            runs = _serial(others, spec.section, optimum_cache)
+        for batch in (runs, _timed(timed, spec.section, optimum_cache)):
+            for output in batch:
+                row = _store(out, output, commit)
+                ran += 1
+                bar.update(1)
+                bar.set_postfix_str(f"{row['method']} {row['status']}", refresh=False)
+                ate = row.get("ate_rmse")
+                stdout.line("\t".join([
+                    str(row["status"]), str(row["part"]), str(row["graph"]), str(row["seed"]),
+                    str(row["method"]), f"ate_rmse={ate:.6g}" if ate is not None else "ate_rmse=",
+                    f"{row.get('trial_s') or 0.0:.2f}s"]))
+    except BrokenProcessPool:
+        print("linslam run: a worker process died; run again to complete the missing trials",
+              file=sys.stderr)
+    finally:
+        bar.close()
+        frame = collect_results(out)
+        csv, parquet = write_results(out, frame)
+    stdout.line(f"results: {csv}")
+    missing = tuple(frame.attrs["missing"])
+    return RunResult(csv, parquet, len(trials), ran,
+                     int((frame["status"] == "failed").sum()) if len(frame) else 0, missing)
+

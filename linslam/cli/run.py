@@ -41,6 +41,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs {args.jobs}: expected at least 1")
     spec = load_spec(args.config, quick=args.quick)
     progress = not args.no_progress and sys.stderr.isatty()
-    run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,
-                   progress=progress)
-    return 0
+    result = run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,
+                            progress=progress, retry_failed=args.retry_failed,
+                            optimum_cache=args.optimum_cache, echo=True)
+    if not result.ok:
+        print(f"linslam run: {len(result.missing)} trial(s) did not finish; run again to "
+              "complete them", file=sys.stderr)
+    return 0 if result.ok else 1

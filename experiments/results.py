@@ -1,0 +1,188 @@
+"""The results folder: trial files, their validation, and the tidy tables built from them.
+
+```
+RESULTS_DIR/
+  spec.json              the resolved experiment (parts, graphs, methods with their resolved
+                         back-end configs, every trial id in order), rewritten by each run
+  config.toml            the config file as given
+  env.json               environment and git commit of the last run (experiments.environment)
+  trials/<id>.json       one trial: its row, resolved config, phases, message, traceback
+  trials/<id>.g2o        its estimate: the poses as vertices, then the graph's edges
+  graphs/<graph>-<seed>-<hash>.truth.csv    truth of a generated graph (once per graph and seed)
+  graphs/<graph>-<seed>-<hash>.labels.csv   its edge labels, when it has any
+  graphs/<graph>-<seed>-<hash>.optimum.csv  the best-known optimum, for graphs with optimum
+  results.csv, results.parquet              one row per trial of spec.json, in its order
+```
+
+A trial counts as done only when its JSON file parses, has the keys of a trial record with the
+trial's own id, and (unless it failed) its estimate and graph files are there; anything else is
+run again. `collect_results` rebuilds the table from the trial files, so a reader never depends on
+`results.csv` being current (`stale_results` says whether it is).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from linslam.errors import InputError
+from linslam.io.atomic import atomic_write
+
+SCHEMA = 2
+"""Version of the trial record; records of another version are run again."""
+
+REQUIRED_KEYS = frozenset({"schema", "trial_id", "row"})
+ROW_KEYS = frozenset({"trial_id", "status", "experiment", "part", "graph", "method", "seed",
+                      "estimate_file"})
+
+ID_COLUMNS = ("experiment", "section", "variant", "part", "trial_id", "graph", "graph_base",
+              "kind", "file", "seed", "method", "method_base", "method_name")
+"""What the trial is (the graph.<key> and set.<key> columns follow these)."""
+
+VALUE_COLUMNS = (
+    "poses", "edges", "n_gps", "n_outliers", "reference",
+    "ate_rmse", "rot_rmse", "rpe_1", "rpe_10", "scale_error",
+    "f", "f_truth", "f_ratio_truth", "f_star", "f_ratio",
+    "opt_ate_rmse", "opt_rot_rmse", "opt_rpe_1", "opt_rpe_10", "flat_optimum", "optimum_start",
+    "setup_s", "solve_s", "total_s", "trial_s", "peak_rss_mb", "base_rss_mb", "blas_threads",
+    "timing", "iterations", "status", "error", "message",
+    "n_rejected", "precision", "recall", "rho", "n_gps_triangles",
+    "estimate_file", "truth_file", "labels_file", "optimum_file", "commit",
+)
+"""Metrics, timings, status and file paths (relative to the results folder)."""
+
+
+def trial_json(out: Path, trial_id: str) -> Path:
+    return out / "trials" / f"{trial_id}.json"
+
+
+def read_trial(out: Path, trial_id: str) -> dict[str, Any] | None:
+    """The trial's record when it is complete and valid, else None (it must run again)."""
+    path = trial_json(out, trial_id)
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not isinstance(record, dict) or not REQUIRED_KEYS <= set(record):
+        return None
+    row = record["row"]
+    if record["schema"] != SCHEMA or record["trial_id"] != trial_id or not isinstance(row, dict):
+        return None
+    if not ROW_KEYS <= set(row) or row["trial_id"] != trial_id:
+        return None
+    if row["status"] != "failed":
+        for key in ("estimate_file", "truth_file", "labels_file", "optimum_file"):
+            rel = row.get(key)
+            if key == "estimate_file" and not rel:
+                return None
+            if rel and not _nonempty(out / rel):
+                return None
+    return record
+
+
+def _nonempty(path: Path) -> bool:
+    try:
+        return path.stat().st_size > 0
+    except OSError:
+        return False
+
+
+def _trial_ids(out: Path) -> list[str]:
+    """The trial ids of the folder's last run (spec.json), else every trial file's stem."""
+    spec = out / "spec.json"
+    if spec.exists():
+        try:
+            data = json.loads(spec.read_text(encoding="utf-8"))
+            return [str(t["trial_id"]) for t in data["trials"]]
+        except (ValueError, KeyError, TypeError):
+            raise InputError("unreadable spec.json (run `linslam run` again)",
+                             source=str(spec)) from None
+    return sorted(p.stem for p in (out / "trials").glob("*.json"))
+
+
+def _column_order(records: Iterable[dict[str, Any]]) -> list[str]:
+    options: dict[str, None] = {}
+    settings: dict[str, None] = {}
+    extra: dict[str, None] = {}
+    known = set(ID_COLUMNS) | set(VALUE_COLUMNS)
+    for r in records:
+        for k in r:
+            if k.startswith("graph."):
+                options[k] = None
+            elif k.startswith("set."):
+                settings[k] = None
+            elif k not in known:
+                extra[k] = None
+    return [*ID_COLUMNS, *options, *settings, *VALUE_COLUMNS, *extra]
+
+
+def _typed(values: list[Any]) -> pd.Series:
+    """A column typed by its values: boolean, Int64, float64 or string (nulls kept)."""
+    present = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if not present:
+        return pd.Series(values, dtype="object")
+    if all(isinstance(v, bool) for v in present):
+        return pd.Series(values, dtype="boolean")
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return pd.Series(values, dtype="Int64")
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return pd.Series([math.nan if v is None else float(v) for v in values], dtype="float64")
+    if all(isinstance(v, str) for v in present):
+        return pd.Series(values, dtype="string")
+    return pd.Series([None if v is None else json.dumps(v) for v in values], dtype="string")
+
+
+def frame_of(rows: list[dict[str, Any]]) -> pd.DataFrame:
+    """The tidy table of trial rows (each record's "row"): one row each, typed columns."""
+    columns = _column_order(rows)
+    data = {c: _typed([r.get(c) for r in rows]) for c in columns}
+    return pd.DataFrame(data, columns=columns)
+
+
+def collect_results(out_dir: str | Path) -> pd.DataFrame:
+    """One row per trial of the folder's last run, rebuilt from the trial files.
+
+    Trials whose file is missing or damaged have no row; their ids are in
+    `frame.attrs["missing"]` (run `linslam run` again to complete them).
+    """
+    out = Path(out_dir)
+    if not (out / "trials").is_dir():
+        raise InputError("no trials here (run `linslam run` first)", source=str(out))
+    records, missing = [], []
+    for trial_id in _trial_ids(out):
+        record = read_trial(out, trial_id)
+        if record is None:
+            missing.append(trial_id)
+        else:
+            records.append(record["row"])
+    frame = frame_of(records)
+    frame.attrs["missing"] = missing
+    return frame
+
+
+def write_results(out_dir: str | Path, frame: pd.DataFrame | None = None) -> tuple[Path, Path]:
+    """`results.csv` and `results.parquet` (atomically), from the trial files by default."""
+    out = Path(out_dir)
+    frame = collect_results(out) if frame is None else frame
+    csv, parquet = out / "results.csv", out / "results.parquet"
+    with atomic_write(parquet, "wb") as fh:
+        frame.to_parquet(fh, index=False, engine="pyarrow")
+    with atomic_write(csv) as fh:
+        frame.to_csv(fh, index=False)
+    return csv, parquet
+
+
+def stale_results(out_dir: str | Path) -> bool:
+    """True when results.csv is missing or older than a trial file or the spec."""
+    out = Path(out_dir)
+    csv = out / "results.csv"
+    if not csv.exists():
+        return True
+    written = csv.stat().st_mtime_ns
+    sources = [out / "spec.json", *(out / "trials").glob("*.json")]
+    return any(p.exists() and p.stat().st_mtime_ns > written for p in sources)

@@ -1,0 +1,236 @@
+"""One trial, as a worker runs it: build the graph, solve, measure, and hand back the record.
+
+`execute_trial` never raises for a bad input or a failing back-end: the record says why, with
+the traceback of an unexpected exception. It writes nothing itself: it returns the trial record
+and the text of its files (estimate, truth, labels, optimum), so the parent process writes them
+all (atomically, the JSON last) whether the trial ran in-process, in a pool or on a cluster.
+
+Accuracy comes from `linslam.metrics`: against the truth for generated graphs
+(`accuracy_against_truth`: ATE, RPE, f, f_truth, scale error, ...) and, for graphs with
+`optimum`, against the best-known optimum (`linslam.optimum.best_known_optimum`, cached on disk;
+`accuracy_against_optimum`: f, f*, f/f*, ...). The headline `ate_rmse` is against the truth when
+there is one (`reference = "truth"`), else against the optimum (`reference = "optimum"`); with
+both, the optimum's trajectory metrics are the `opt_` columns.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import resource
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.spec import GraphSpec, Trial
+from linslam.errors import InputError
+from linslam.graph import EdgeKind, PoseGraph
+
+TRAJECTORY_METRICS = ("ate_rmse", "rot_rmse", "rpe_1", "rpe_10")
+"""Metrics computed both against the truth and against the optimum (the latter as opt_*)."""
+
+
+def resolve_file(name: str) -> Path:
+    """A real graph file: absolute, or relative to the data directory."""
+    p = Path(name)
+    if p.is_absolute() or p.exists():
+        return p
+    from datasets.registry import data_dir
+
+    return Path(data_dir()) / name
+
+
+def build_graph(spec: GraphSpec, seed: int) -> PoseGraph:
+    """The input graph of a trial."""
+    if spec.file is not None:
+        from linslam.io import read_graph
+
+        path = resolve_file(spec.file)
+        if not path.exists():
+            raise InputError("data set file not found (run `linslam datasets fetch`)",
+                             source=str(path))
+        return read_graph(path)
+    from datasets.generate import config_from_cli, generate
+
+    assert spec.kind is not None
+    return generate(config_from_cli(kind=spec.kind, seed=seed, **dict(spec.options)))
+
+
+def graph_stem(trial: Trial) -> str:
+    """File stem of a graph's files under graphs/: label, seed and a hash of its content."""
+    content = {"kind": trial.graph.kind, "file": trial.graph.file,
+               "options": dict(trial.graph.options), "seed": trial.seed}
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:8]
+    return f"{re.sub(r'[^A-Za-z0-9._=,+-]', '_', trial.graph.label)}-{trial.seed}-{digest}"
+
+
+def _rss_mb() -> float:
+    """Peak resident set size of this process so far, MB."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
+
+
+def _scalar(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v if isinstance(v, (bool, int, float, str)) or v is None else None
+
+
+def _file_text(write: Any) -> str:
+    """The text a linslam.io writer produces, via a temporary file."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "file"
+        write(path)
+        return path.read_text(encoding="utf-8")
+
+
+def _rejections(graph: PoseGraph, diagnostics: dict[str, Any]) -> dict[str, Any]:
+    """n_rejected, and precision/recall of the rejections against the graph's outlier labels."""
+    rejected = diagnostics.get("rejected_edges")
+    if rejected is None:
+        return {}
+    rejected = np.unique(np.asarray(rejected, dtype=np.int64))
+    out: dict[str, Any] = {"n_rejected": int(len(rejected))}
+    if graph.kind is not None:
+        outlier = graph.kinds() == EdgeKind.OUTLIER
+        hits = int(np.count_nonzero(outlier[rejected])) if len(rejected) else 0
+        n_out = int(np.count_nonzero(outlier))
+        out["precision"] = hits / len(rejected) if len(rejected) else None
+        out["recall"] = hits / n_out if n_out else None
+    return out
+
+
+def _accuracy(graph: PoseGraph, poses: np.ndarray, trial: Trial,
+              optimum_cache: str | None) -> tuple[dict[str, Any], dict[str, str]]:
+    """The metric columns, and the optimum's file text when there is an optimum."""
+    from linslam.metrics import accuracy_against_optimum, accuracy_against_truth
+
+    row: dict[str, Any] = {}
+    files: dict[str, str] = {}
+    if graph.truth is not None:
+        row.update({k: _scalar(v) for k, v in accuracy_against_truth(poses, graph).items()})
+        row["reference"] = "truth"
+    if trial.graph.optimum:
+        from linslam.optimum import best_known_optimum
+
+        from linslam.io import write_trajectory_csv
+
+        cache: Any = optimum_cache if optimum_cache else None
+        optimum = best_known_optimum(graph, cache_dir=cache)
+        acc = accuracy_against_optimum(poses, graph, optimum)
+        for k, v in acc.items():
+            key = f"opt_{k}" if graph.truth is not None and k in TRAJECTORY_METRICS else k
+            if key not in row or k in ("f_star", "f_ratio"):
+                row[key] = _scalar(v)
+        row.setdefault("reference", "optimum")
+        rel = f"graphs/{graph_stem(trial)}.optimum.csv"
+        files[rel] = _file_text(lambda p: write_trajectory_csv(p, graph.ids, optimum.poses))
+        row["optimum_file"] = rel
+    if "f" not in row:
+        from linslam.cost import graph_cost
+
+        row["f"] = float(graph_cost(graph, poses))
+        row.setdefault("reference", "none")
+    return row, files
+
+
+def base_row(trial: Trial, section: str) -> dict[str, Any]:
+    """The identifying columns of a trial's row."""
+    row: dict[str, Any] = {
+        "experiment": trial.experiment, "section": section, "variant": trial.variant,
+        "part": trial.part, "trial_id": trial.trial_id, "graph": trial.graph.label,
+        "graph_base": trial.graph.base, "kind": trial.graph.kind, "file": trial.graph.file,
+        "seed": trial.seed, "method": trial.method.label,
+        "method_base": trial.method.base or trial.method.label,
+        "method_name": trial.method.name, "timing": trial.timing,
+    }
+    row.update({f"graph.{k}": v for k, v in trial.graph.options.items()})
+    row.update({f"set.{k}": v for k, v in trial.method.settings.items()})
+    return row
+
+
+def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = None,
+                  blas_limit: int | None = 1) -> dict[str, Any]:
+    """Run one trial; returns {"record": trial record, "files": {relative path: text}}.
+
+    BLAS is limited to `blas_limit` threads while it runs (None: no limit).
+    """
+    from threadpoolctl import threadpool_limits
+
+    from experiments.environment import blas_threads
+    from experiments.results import SCHEMA
+    from linslam.methods import available_methods
+
+    methods = available_methods()  # imports the back-ends before the baseline RSS
+    start = time.perf_counter()
+    row = base_row(trial, section)
+    record: dict[str, Any] = {"schema": SCHEMA, "trial_id": trial.trial_id, "row": row,
+                              "trial": trial.describe(), "traceback": None}
+    files: dict[str, str] = {}
+    row.update(status="failed", error=None, estimate_file=None, base_rss_mb=_rss_mb())
+    try:
+        with threadpool_limits(limits=blas_limit):
+            row["blas_threads"] = blas_threads()
+            graph = build_graph(trial.graph, trial.seed)
+            row.update(poses=graph.n_poses, edges=graph.n_edges,
+                       n_gps=len(graph.gps) if graph.gps is not None else 0,
+                       n_outliers=int(np.count_nonzero(graph.kinds() == EdgeKind.OUTLIER))
+                       if graph.kind is not None else None)
+            files.update(_graph_files(graph, trial, row))
+            if trial.method.name not in methods:
+                raise InputError(f"unknown method {trial.method.name!r}")
+            method = methods[trial.method.name]
+            est = method.solve(graph, method.config(trial.method.overrides))
+            record.update(config=est.config, phases=est.phases, backend_cost=est.cost,
+                          diagnostics={k: _scalar(v) for k, v in est.diagnostics.items()
+                                       if _scalar(v) is not None})
+            row.update(setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,
+                       iterations=est.iterations, message=" ".join(est.message.split()))
+            row.update(_rejections(graph, est.diagnostics))
+            for key in ("rho", "n_gps_triangles"):
+                if key in est.diagnostics:
+                    row[key] = _scalar(est.diagnostics[key])
+            accuracy, optimum_files = _accuracy(graph, est.poses, trial, optimum_cache)
+            row.update(accuracy)
+            files.update(optimum_files)
+            from linslam.io import write_g2o
+
+            rel = f"trials/{trial.trial_id}.g2o"
+            files[rel] = _file_text(lambda p: write_g2o(p, graph, est.poses))
+            row.update(estimate_file=rel, status=est.status)
+    except InputError as err:  # bad input or a back-end's refusal (SolverError): the row says
+        row["error"] = f"{type(err).__name__}: {err}"
+    except Exception as err:  # unexpected: keep the traceback in the trial file
+        row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
+        record["traceback"] = traceback.format_exc()
+    row["trial_s"] = time.perf_counter() - start
+    row["peak_rss_mb"] = _rss_mb() if trial.timing else None
+    if not trial.timing:
+        row["base_rss_mb"] = None
+    return {"record": record, "files": files}
+
+
+def _graph_files(graph: PoseGraph, trial: Trial, row: dict[str, Any]) -> dict[str, str]:
+    """Truth and labels of a generated graph (kept once per graph and seed under graphs/)."""
+    from linslam.io import write_labels_csv, write_trajectory_csv
+
+    files: dict[str, str] = {}
+    stem = f"graphs/{graph_stem(trial)}"
+    if graph.truth is not None:
+        truth = graph.truth
+        files[f"{stem}.truth.csv"] = _file_text(
+            lambda p: write_trajectory_csv(p, graph.ids, truth))
+        row["truth_file"] = f"{stem}.truth.csv"
+    if graph.kind is not None:
+        files[f"{stem}.labels.csv"] = _file_text(lambda p: write_labels_csv(p, graph.kinds()))
+        row["labels_file"] = f"{stem}.labels.csv"
+    return files

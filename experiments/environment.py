@@ -84,6 +84,7 @@ def git_state(root: Path | None = None) -> dict[str, Any]:
 
 def environment() -> dict[str, Any]:
     """Everything `env.json` holds."""
+    usable: int | None
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux

@@ -46,15 +46,28 @@ ID_COLUMNS = ("experiment", "section", "variant", "part", "trial_id", "graph", "
 
 VALUE_COLUMNS = (
     "poses", "edges", "n_gps", "n_outliers", "reference",
-    "ate_rmse", "rot_rmse", "rpe_1", "rpe_10", "scale_error",
-    "f", "f_truth", "f_ratio_truth", "f_star", "f_ratio",
-    "opt_ate_rmse", "opt_rot_rmse", "opt_rpe_1", "opt_rpe_10", "flat_optimum", "optimum_start",
+    "ate_rmse", "ate_max", "rot_rmse", "rpe_1", "rpe_1_rot", "rpe_10", "rpe_10_rot",
+    "ate_rmse_sim2", "scale_error", "f", "f_truth", "f_ratio_truth", "f_star", "f_ratio",
+    "opt_ate_rmse", "opt_ate_max", "opt_rot_rmse", "opt_rpe_1", "opt_rpe_1_rot", "opt_rpe_10",
+    "opt_rpe_10_rot", "flat_optimum", "optimum_start", "extent",
     "setup_s", "solve_s", "total_s", "trial_s", "peak_rss_mb", "base_rss_mb", "blas_threads",
     "timing", "iterations", "status", "error", "message",
     "n_rejected", "precision", "recall", "rho", "n_gps_triangles",
     "estimate_file", "truth_file", "labels_file", "optimum_file", "commit",
 )
 """Metrics, timings, status and file paths (relative to the results folder)."""
+
+
+_INT_COLUMNS = frozenset({"seed", "poses", "edges", "n_gps", "n_outliers", "blas_threads",
+                          "iterations", "n_rejected", "n_gps_triangles"})
+_BOOL_COLUMNS = frozenset({"flat_optimum", "timing"})
+_STR_COLUMNS = frozenset(ID_COLUMNS) - {"seed"} | {"reference", "optimum_start", "status", "error",
+                                                  "message", "estimate_file", "truth_file",
+                                                  "labels_file", "optimum_file", "commit"}
+_FLOAT_COLUMNS = frozenset(VALUE_COLUMNS) - _INT_COLUMNS - _BOOL_COLUMNS - _STR_COLUMNS
+_DTYPES = {**dict.fromkeys(_INT_COLUMNS, "Int64"), **dict.fromkeys(_BOOL_COLUMNS, "boolean"),
+           **dict.fromkeys(_STR_COLUMNS, "string"), **dict.fromkeys(_FLOAT_COLUMNS, "float64")}
+"""The type of every fixed column (graph.<key>, set.<key> and extra columns: by their values)."""
 
 
 def trial_json(out: Path, trial_id: str) -> Path:
@@ -121,8 +134,13 @@ def _column_order(records: Iterable[dict[str, Any]]) -> list[str]:
     return [*ID_COLUMNS, *options, *settings, *VALUE_COLUMNS, *extra]
 
 
-def _typed(values: list[Any]) -> pd.Series:
-    """A column typed by its values: boolean, Int64, float64 or string (nulls kept)."""
+def _typed(values: list[Any], dtype: str | None = None) -> pd.Series:
+    """A column of the given type, or typed by its values: boolean, Int64, float64 or string
+    (nulls kept)."""
+    if dtype == "float64":
+        return pd.Series([math.nan if v is None else float(v) for v in values], dtype=dtype)
+    if dtype is not None:
+        return pd.Series(values, dtype=dtype)
     present = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
     if not present:
         return pd.Series(values, dtype="object")
@@ -140,7 +158,7 @@ def _typed(values: list[Any]) -> pd.Series:
 def frame_of(rows: list[dict[str, Any]]) -> pd.DataFrame:
     """The tidy table of trial rows (each record's "row"): one row each, typed columns."""
     columns = _column_order(rows)
-    data = {c: _typed([r.get(c) for r in rows]) for c in columns}
+    data = {c: _typed([r.get(c) for r in rows], _DTYPES.get(c)) for c in columns}
     return pd.DataFrame(data, columns=columns)
 
 

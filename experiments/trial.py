@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
 import resource
 import sys
@@ -33,8 +34,10 @@ from experiments.spec import GraphSpec, Trial
 from linslam.errors import InputError
 from linslam.graph import EdgeKind, PoseGraph
 
-TRAJECTORY_METRICS = ("ate_rmse", "rot_rmse", "rpe_1", "rpe_10")
-"""Metrics computed both against the truth and against the optimum (the latter as opt_*)."""
+SHARED_OPTIMUM_KEYS = frozenset({"f", "f_star", "f_ratio", "optimum_start", "flat_optimum",
+                                 "extent"})
+"""Keys of `accuracy_against_optimum` kept as they are; with a truth, its other (trajectory)
+metrics become `opt_<key>` columns beside the truth's."""
 
 
 def resolve_file(name: str) -> Path:
@@ -120,17 +123,15 @@ def _accuracy(graph: PoseGraph, poses: np.ndarray, trial: Trial,
         row.update({k: _scalar(v) for k, v in accuracy_against_truth(poses, graph).items()})
         row["reference"] = "truth"
     if trial.graph.optimum:
-        from linslam.optimum import best_known_optimum
-
         from linslam.io import write_trajectory_csv
+        from linslam.optimum import best_known_optimum
 
         cache: Any = optimum_cache if optimum_cache else None
         optimum = best_known_optimum(graph, cache_dir=cache)
         acc = accuracy_against_optimum(poses, graph, optimum)
         for k, v in acc.items():
-            key = f"opt_{k}" if graph.truth is not None and k in TRAJECTORY_METRICS else k
-            if key not in row or k in ("f_star", "f_ratio"):
-                row[key] = _scalar(v)
+            key = k if graph.truth is None or k in SHARED_OPTIMUM_KEYS else f"opt_{k}"
+            row[key] = _scalar(v)
         row.setdefault("reference", "optimum")
         rel = f"graphs/{graph_stem(trial)}.optimum.csv"
         files[rel] = _file_text(lambda p: write_trajectory_csv(p, graph.ids, optimum.poses))
@@ -168,13 +169,14 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
 
     from experiments.environment import blas_threads
     from experiments.results import SCHEMA
+    from linslam.config import to_dict
     from linslam.methods import available_methods
 
     methods = available_methods()  # imports the back-ends before the baseline RSS
     start = time.perf_counter()
     row = base_row(trial, section)
     record: dict[str, Any] = {"schema": SCHEMA, "trial_id": trial.trial_id, "row": row,
-                              "trial": trial.describe(), "traceback": None}
+                              "trial": trial.describe(), "traceback": None, "pid": os.getpid()}
     files: dict[str, str] = {}
     row.update(status="failed", error=None, estimate_file=None, base_rss_mb=_rss_mb())
     try:
@@ -189,7 +191,9 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             if trial.method.name not in methods:
                 raise InputError(f"unknown method {trial.method.name!r}")
             method = methods[trial.method.name]
-            est = method.solve(graph, method.config(trial.method.overrides))
+            config = method.config(trial.method.overrides)
+            record["config"] = to_dict(config)
+            est = method.solve(graph, config)
             record.update(config=est.config, phases=est.phases, backend_cost=est.cost,
                           diagnostics={k: _scalar(v) for k, v in est.diagnostics.items()
                                        if _scalar(v) is not None})

@@ -1,66 +1,153 @@
-"""Experiment specs, the resumable runner, failed trials as rows, and the report."""
+"""The runner in-process: rows, kept estimates and graphs, resume over damaged trial files,
+tracebacks of unexpected failures, the quick variant, and the tidy tables."""
 
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from experiments.results import collect_results, stale_results
 from experiments.runner import run_experiment
 from experiments.spec import load_spec, parse_spec
-from linslam.errors import InputError
-from reports.build import build_report
-
-SPEC = {
-    "name": "t",
-    "seeds": [0, 1],
-    "graphs": [{"label": "m", "kind": "manhattan", "n": 60}],
-    "methods": [
-        {"name": "gtsam-lm"},
-        {"name": "ekf", "label": "ekf-tiny", "set": {"memory_limit_gb": 1e-12}},
-    ],
-}
+from experiments.trial import _rejections
+from linslam.graph import EdgeKind
+from linslam.io import read_g2o, read_labels_csv, read_trajectory_csv
+from linslam.methods import _REGISTRY, register
+from linslam.metrics import accuracy_against_truth
+from tests.experiments.conftest import same_metrics
 
 
-def test_spec_errors(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text("name = [unclosed\n")
-    with pytest.raises(InputError, match="bad.toml: invalid TOML"):
-        load_spec(bad)
-    with pytest.raises(InputError, match="exactly one of kind or file"):
-        parse_spec({"graphs": [{"label": "x"}], "methods": [{"name": "gtsam-lm"}]})
-    with pytest.raises(InputError, match="duplicate method label"):
-        parse_spec({"graphs": [{"kind": "manhattan"}],
-                    "methods": [{"name": "gtsam-lm"}, {"name": "gtsam-lm"}]})
-
-
-def test_run_resume_failed_rows_and_report(tmp_path):
-    spec = parse_spec(SPEC, "t.toml")
-    assert len(spec.trials()) == 4
+def test_rows_estimates_graph_files_and_environment(tiny, tmp_path):
     out = tmp_path / "res"
-    csv = run_experiment(spec, out, progress=False)
-    frame = pd.read_csv(csv)
-    assert len(frame) == 4
-    lm = frame[frame.method == "gtsam-lm"]
-    assert (lm.status != "failed").all() and (lm.ate_rmse < 1.0).all()
-    tiny = frame[frame.method == "ekf-tiny"]
-    assert (tiny.status == "failed").all() and tiny.error.str.contains("SolverError").all()
-    # resume: a removed trial is run again, the others are not touched
-    trials = sorted((out / "trials").glob("*.json"))
-    keep_mtime = trials[1].stat().st_mtime_ns
-    trials[0].unlink()
-    run_experiment(spec, out, progress=False)
-    assert len(list((out / "trials").glob("*.json"))) == 4
-    assert trials[1].stat().st_mtime_ns == keep_mtime
-    assert json.loads((out / "spec.json").read_text())["name"] == "t"
-    rows = [json.loads(p.read_text()) for p in (out / "trials").glob("*.json")]
-    lm_rows = [r for r in rows if r["method"] == "gtsam-lm"]
-    assert len(lm_rows) == 2  # the resolved config travels with each row
-    assert all(r["config"]["max_iterations"] == 100 for r in lm_rows)
-    paths = build_report(out, tmp_path / "report")
-    names = {p.name for p in paths}
-    assert {"summary.md", "summary.csv", "summary.tex", "ate_rmse.png", "solve_s.pdf"} <= names
-    summary = pd.read_csv(tmp_path / "report" / "summary.csv")
-    assert set(summary.method) == {"gtsam-lm", "ekf-tiny"}
-    assert int(summary[summary.method == "ekf-tiny"].failed.iloc[0]) == 2
+    result = run_experiment(tiny, out)
+    assert result.ok and result.trials == result.ran == 18 and result.failed == 6
+    frame = pd.read_parquet(result.results_parquet)
+    assert len(frame) == 18 and frame.trial_id.is_unique
+    assert set(frame.graph) == {"m/noise_t=0.02", "m/noise_t=0.05", "io"}
+    assert set(frame.graph_base) == {"m", "io"}
+    assert str(frame["graph.noise_t"].dtype) == "float64"
+    assert str(frame["graph.n"].dtype) == "Int64" and (frame["graph.n"] == 50).all()
+    assert str(frame["set.memory_limit_gb"].dtype) == "float64"
+    tiny_ekf = frame[frame.method == "ekf-tiny"]
+    assert (tiny_ekf.status == "failed").all()
+    assert tiny_ekf.error.str.startswith("SolverError: ").all()
+    ok = frame[frame.status != "failed"]
+    assert (ok.reference == "truth").all() and (ok.blas_threads == 1).all()
+    lm = ok[ok.method == "gtsam-lm"]
+    # LM minimises f from a start that reaches the truth's basin: below the truth's cost
+    assert (lm.f <= lm.f_truth).all() and (lm.f_ratio_truth < 1).all()
+    assert (frame.n_outliers[frame.graph == "io"] > 0).all()
+    for row in ok.itertuples():
+        # the kept estimate and truth give back the row's metrics without re-running
+        est = read_g2o(out / row.estimate_file)
+        _, truth = read_trajectory_csv(out / row.truth_file)
+        graph = est.replace(truth=truth, initial=None)
+        acc = accuracy_against_truth(est.initial, graph)
+        assert acc["ate_rmse"] == pytest.approx(row.ate_rmse, rel=1e-12, abs=1e-15)
+        assert acc["f"] == pytest.approx(row.f, rel=1e-12)
+        _, kinds = read_labels_csv(out / row.labels_file)
+        assert len(kinds) == row.edges == est.n_edges
+        assert np.count_nonzero(kinds == EdgeKind.OUTLIER) == row.n_outliers
+    assert len(list((out / "graphs").glob("*.truth.csv"))) == 6  # once per graph and seed
+    # failed trials keep no estimate; the others one each
+    assert len(list((out / "trials").glob("*.g2o"))) == 12
+    env = json.loads((out / "env.json").read_text())
+    assert isinstance(env["cholmod"], bool) and env["thread_pools"]
+    assert env["packages"]["numpy"] and "commit" in env["git"]
+    spec = json.loads((out / "spec.json").read_text())
+    methods = spec["parts"][0]["methods"]
+    assert methods[2]["config"]["memory_limit_gb"] == 1e-12
+    assert methods[0]["config"]["max_iterations"] == 100
+    assert [t["trial_id"] for t in spec["trials"]] == list(frame.trial_id)
+    assert (out / "config.toml").read_text() == tiny.read_text()
+    record = json.loads((out / "trials" / f"{lm.trial_id.iloc[0]}.json").read_text())
+    assert record["config"]["max_iterations"] == 100 and record["traceback"] is None
+
+
+def test_damaged_trial_files_are_run_again(tiny, tmp_path):
+    out = tmp_path / "res"
+    first = run_experiment(tiny, out)
+    before = pd.read_parquet(first.results_parquet)
+    ok_ids = list(before.trial_id[before.status != "failed"])
+    files = {i: out / "trials" / f"{i}.json" for i in before.trial_id}
+    text = files[ok_ids[0]].read_text()
+    files[ok_ids[0]].write_text(text[: len(text) // 2])  # truncated
+    files[ok_ids[1]].write_text("")  # empty
+    files[ok_ids[2]].write_text("{}")  # valid JSON, not a trial record
+    (out / "trials" / f"{ok_ids[3]}.g2o").unlink()  # record without its estimate
+    damaged = set(ok_ids[:4])
+    mtimes = {i: p.stat().st_mtime_ns for i, p in files.items() if i not in damaged}
+    assert stale_results(out) is True
+    partial = collect_results(out)
+    assert set(partial.attrs["missing"]) == damaged and len(partial) == 14
+    second = run_experiment(tiny, out)
+    assert second.ran == 4 and second.ok
+    assert {i: files[i].stat().st_mtime_ns for i in mtimes} == mtimes
+    same_metrics(before, pd.read_parquet(second.results_parquet))
+    assert stale_results(out) is False
+    third = run_experiment(tiny, out, retry_failed=True)
+    assert third.ran == 6  # only the failed trials
+
+
+def test_unexpected_exception_keeps_traceback(tmp_path):
+    def explode(graph, config):
+        raise RuntimeError("boom\nsecond line")
+
+    register("test-explode", explode, lambda: {}, "raises")
+    try:
+        spec = parse_spec({"seeds": [0], "graphs": [{"kind": "manhattan", "n": 30}],
+                           "methods": [{"name": "test-explode"}]}, "x.toml")
+        result = run_experiment(spec, tmp_path / "res")
+    finally:
+        del _REGISTRY["test-explode"]
+    frame = pd.read_csv(result.results_csv)
+    assert frame.status.tolist() == ["failed"] and result.ok
+    assert frame.error.iloc[0] == "RuntimeError: boom second line"
+    record = json.loads((tmp_path / "res" / "trials" / f"{frame.trial_id[0]}.json").read_text())
+    assert "Traceback" in record["traceback"] and "in explode" in record["traceback"]
+
+
+def test_quick_and_full_runs_share_a_folder(tiny, tmp_path):
+    out = tmp_path / "res"
+    quick = run_experiment(load_spec(tiny, quick=True), out)
+    assert quick.trials == 9 and pd.read_csv(quick.results_csv).variant.eq("quick").all()
+    full = run_experiment(tiny, out)
+    assert full.ran == 18  # no quick trial is taken for a full one
+    frame = pd.read_csv(full.results_csv)
+    assert len(frame) == 18 and frame.variant.eq("full").all()
+    assert len(list((out / "trials").glob("*.json"))) == 27
+
+
+def test_parquet_and_csv_agree(tiny, tmp_path):
+    result = run_experiment(tiny, tmp_path / "res")
+    parquet = pd.read_parquet(result.results_parquet)
+    csv = pd.read_csv(result.results_csv)
+    assert list(parquet.columns) == list(csv.columns)
+    for column in parquet.columns:
+        p, c = parquet[column], csv[column]
+        if pd.api.types.is_numeric_dtype(p) and not pd.api.types.is_bool_dtype(p):
+            np.testing.assert_array_equal(p.astype("float64").to_numpy(na_value=math.nan),
+                                          c.astype("float64").to_numpy(), err_msg=column)
+        else:
+            left = p.astype("string").fillna("").str.lower().tolist()
+            right = c.astype("string").fillna("").str.lower().tolist()
+            assert left == right, column
+    pd.testing.assert_frame_equal(collect_results(tmp_path / "res"), parquet)
+
+
+def test_rejections_precision_recall():
+    from datasets.generate import generate
+
+    graph = generate("manhattan", n=60, seed=0, outlier_count=4)
+    outliers = np.flatnonzero(graph.kinds() == EdgeKind.OUTLIER)
+    assert len(outliers) == 4
+    inlier = int(np.flatnonzero(graph.kinds() != EdgeKind.OUTLIER)[0])
+    got = _rejections(graph, {"rejected_edges": [*outliers[:3].tolist(), inlier]})
+    assert got == {"n_rejected": 4, "precision": 0.75, "recall": 0.75}
+    assert _rejections(graph, {"rejected_edges": []}) == {
+        "n_rejected": 0, "precision": None, "recall": 0.0}
+    assert _rejections(graph, {}) == {}

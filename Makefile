@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml Makefile
 	fi
 	@test -x $(PY) || python3 -m venv $(VENV)
 	@$(PY) -m pip install -q --upgrade pip
-	@$(PY) -m pip install -q -e '.[dev]'
+	@$(PY) -m pip install -q -e '.[dev,dask]'
 	@if [ -e /usr/include/suitesparse/cholmod.h ]; then \
 	  $(PY) -m pip install -q 'numpy<2.5' 'cython<3.1' setuptools wheel >/dev/null && \
 	  $(PY) -m pip install -q --no-build-isolation 'scikit-sparse==0.4.16' \

@@ -272,7 +272,8 @@ def _check_quick(table: Any, ctx: _Ctx, where: str, top: bool) -> dict[str, Any]
         if key in quick:
             ctx.labels(quick[key], f"{where}.{key}")
     if "graph_options" in quick:
-        ctx.table(quick["graph_options"], f"{where}.graph_options")
+        options = ctx.table(quick["graph_options"], f"{where}.graph_options")
+        ctx.check_keys(options, _generator_fields(), f"{where}.graph_options")
     if "sweep" in quick:
         ctx.sweep(quick["sweep"], f"{where}.sweep")
     return quick
@@ -336,6 +337,8 @@ def parse_document(data: dict[str, Any], source: str, quick: bool, check: bool
             if "name" not in p:
                 raise ctx.error(f"parts[{k}]", "a part needs a name")
             ctx.text(p["name"], f"parts[{k}].name")
+            if "description" in p and not isinstance(p["description"], str):
+                raise ctx.error(f"parts[{k}].description", "expected a string")
         names = [str(p["name"]) for p in tables]
         _unique(names, "part", ctx, "parts")
         part_quick = [_check_quick(p["quick"], ctx, f"parts[{k}].quick", False)

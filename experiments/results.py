@@ -14,6 +14,24 @@ RESULTS_DIR/
   results.csv, results.parquet              one row per trial of spec.json, in its order
 ```
 
+Columns of the tidy table (one row per trial; typed: Int64, float64, boolean, string):
+- what: experiment, section, variant (full | quick), part, trial_id, graph (full label),
+  graph_base (before the sweep), kind, file, seed, method (full label), method_base,
+  method_name, then `graph.<key>` per generator option and `set.<key>` per method setting;
+- the graph: poses, edges, n_gps (fixes), n_outliers (labelled outlier edges);
+- accuracy (`linslam.metrics`): reference (what ate_rmse is measured against: truth | optimum |
+  none), ate_rmse, ate_max, rot_rmse, rpe_1, rpe_1_rot, rpe_10, rpe_10_rot, ate_rmse_sim2,
+  scale_error, f, f_truth, f_ratio_truth; with an optimum f_star, f_ratio = f/f*,
+  optimum_start, flat_optimum, extent, and (beside a truth) opt_ate_rmse ... opt_rpe_10_rot
+  against the optimum;
+- time and memory: setup_s, solve_s, total_s (the back-end's own), trial_s (the whole trial:
+  graph, solve, metrics), peak_rss_mb and base_rss_mb (timing trials only), blas_threads,
+  timing, iterations;
+- outcome: status, error (one line), message; from the back-end's diagnostics n_rejected,
+  precision and recall of the rejected edges against the outlier labels, rho, n_gps_triangles;
+- files (relative to the folder): estimate_file, truth_file, labels_file, optimum_file; commit
+  (git commit of the code, "+dirty" with uncommitted changes to tracked files).
+
 A trial counts as done only when its JSON file parses, has the keys of a trial record with the
 trial's own id, and (unless it failed) its estimate and graph files are there; anything else is
 run again. `collect_results` rebuilds the table from the trial files, so a reader never depends on

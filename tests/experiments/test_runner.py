@@ -151,3 +151,37 @@ def test_rejections_precision_recall():
     assert _rejections(graph, {"rejected_edges": []}) == {
         "n_rejected": 0, "precision": None, "recall": 0.0}
     assert _rejections(graph, {}) == {}
+
+
+def test_best_known_optimum_beside_the_truth(tmp_path):
+    spec = parse_spec({"seeds": [0], "graphs": [{"kind": "manhattan", "n": 50, "optimum": True}],
+                       "methods": [{"name": "gtsam-lm"}, {"name": "linear-paper"}]}, "o.toml")
+    cache = tmp_path / "cache"
+    result = run_experiment(spec, tmp_path / "res", optimum_cache=str(cache))
+    frame = pd.read_parquet(result.results_parquet)
+    assert any(cache.iterdir())  # the optimum went to the given cache
+    # f* is the lowest cost LM reached from several starts, spanning tree (gtsam-lm's) included
+    assert (frame.f >= frame.f_star * (1 - 1e-9)).all()
+    lm = frame[frame.method == "gtsam-lm"].iloc[0]
+    assert lm.f_ratio == pytest.approx(1.0, abs=1e-6) and lm.opt_ate_rmse < 1e-3
+    assert (frame.reference == "truth").all() and frame.ate_rmse.notna().all()
+    _, optimum = read_trajectory_csv(tmp_path / "res" / lm.optimum_file)
+    est = read_g2o(tmp_path / "res" / lm.estimate_file)
+    from linslam.cost import graph_cost
+
+    assert graph_cost(est, optimum) == pytest.approx(lm.f_star, rel=1e-9)
+
+
+def test_missing_real_file_stops_before_running_unless_optional(tmp_path, capsys):
+    from linslam.cli import main
+
+    config = tmp_path / "real.toml"
+    config.write_text('[[graphs]]\nfile = "/nonexistent/x.g2o"\n[[graphs]]\nkind = "intel"\n'
+                      'n = 30\n[[methods]]\nname = "gtsam-lm"\n')
+    assert main(["run", str(config), "-o", str(tmp_path / "a")]) == 2
+    assert "/nonexistent/x.g2o" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+    config.write_text(config.read_text().replace('x.g2o"\n', 'x.g2o"\noptional = true\n'))
+    assert main(["run", str(config), "-o", str(tmp_path / "b")]) == 0
+    frame = pd.read_csv(tmp_path / "b" / "results.csv")
+    assert frame.graph.tolist() == ["intel"]

@@ -1,9 +1,12 @@
 """`linslam run CONFIG.toml -o RESULTS_DIR`: run (or resume) an experiment (see experiments/).
 
 The config is validated in full before any trial runs (a bad key, method or kind is exit 2).
-Progress goes to stderr (a tqdm bar on a terminal); stdout gets one line per finished trial and
-then the path of `results.csv`. When stdout is closed early (`linslam run ... | head -1`) the
-run carries on without it and still writes every trial and the results tables.
+Progress goes to stderr (a tqdm bar on a terminal); stdout gets one tab-separated line per
+finished trial (status, part, graph, seed, method, ate_rmse=..., trial seconds) and then
+`results: PATH` of `results.csv`. Exit 0 when every trial has a record (failed trials are rows
+with their error), 1 when some did not finish (a worker died; run again to resume).
+When stdout is closed early (`linslam run ... | head -1`) the run carries on without it and
+still writes every trial and the results tables.
 """
 
 from __future__ import annotations

@@ -3,10 +3,14 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
+import pty
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -82,5 +86,29 @@ def test_head_closes_stdout_and_the_run_still_completes(tiny, tmp_path):
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.splitlines()) == 1
     assert "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr
+    assert "trial/s" not in done.stderr  # no progress bar when stderr is not a terminal
     frame = pd.read_csv(out / "results.csv")
     assert len(frame) == 18 and len(pd.read_parquet(out / "results.parquet")) == 18
+
+
+def test_progress_bar_on_a_terminal(tmp_path):
+    config = tmp_path / "one.toml"
+    config.write_text('seeds = [0, 1]\n[[graphs]]\nkind = "manhattan"\nn = 30\n'
+                      '[[methods]]\nname = "gtsam-lm"\n')
+    controller, terminal = pty.openpty()
+    fcntl.ioctl(terminal, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    proc = subprocess.Popen([*CLI, "run", str(config), "-o", str(tmp_path / "res")], env=_env(),
+                            stdout=subprocess.DEVNULL, stderr=terminal)
+    os.close(terminal)
+    chunks = []
+    while True:
+        try:
+            data = os.read(controller, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    assert proc.wait(timeout=120) == 0
+    text = b"".join(chunks).decode(errors="replace")
+    assert "2/2" in text and "trial/s" in text

@@ -100,7 +100,11 @@ n = 50
     assert [(t.part, t.seed, t.timing) for t in spec.trials()] == [
         ("c1", 3, True), ("c2", 0, False), ("c2", 1, False)]
     quick = load_spec(tmp_path / "c.toml", quick=True)
-    assert [(t.part, t.seed) for t in quick.trials()] == [("c1", 3), ("c2", 1)]
+    assert [(t.part, t.seed, t.timing) for t in quick.trials()] == [("c1", 3, True),
+                                                                    ("c2", 1, False)]
+    in_process = load_spec(_write(tmp_path, text + "[quick]\ntiming = false\n"), quick=True)
+    assert not any(t.timing for t in in_process.trials())
+    assert all(t.timing for t in load_spec(tmp_path / "c.toml").trials() if t.part == "c1")
 
 
 def test_optimum_defaults(tmp_path):

@@ -352,6 +352,8 @@ def parse_document(data: dict[str, Any], source: str, quick: bool, check: bool
         if "parts" in top_quick:
             raise ctx.error("quick.parts", "this config has no [[parts]]")
         tables, part_quick, wheres = [data], [{}], [""]
+    if quick and "quick" not in data and not any(part_quick):
+        raise ctx.error("quick", "--quick: this config has no [quick] table")
     quicks = [_merge_quick(top_quick, pq) if quick else None for pq in part_quick]
     parts = [_parse_part(t, data, q, check, ctx, w)
              for t, q, w in zip(tables, quicks, wheres, strict=True)]

@@ -158,6 +158,13 @@ def test_bad_config_is_exit_2_naming_key_and_file(tmp_path, capsys, edit, messag
     assert not (tmp_path / "out" / "trials").exists()  # nothing ran
 
 
+def test_quick_needs_a_quick_table():
+    data = {"graphs": [{"kind": "intel"}], "methods": [{"name": "gtsam-lm"}]}
+    with pytest.raises(InputError, match="no \\[quick\\] table"):
+        parse_spec(data, "x.toml", quick=True)
+    assert parse_spec(data, "x.toml").variant == "full"
+
+
 def test_duplicate_graph_labels_refused():
     graphs = [{"label": "g", "kind": "manhattan"}, {"label": "g", "kind": "intel"}]
     with pytest.raises(InputError, match="duplicate graph label 'g'"):

@@ -3,7 +3,9 @@
 `run_experiment(spec, out_dir)` runs every trial not yet done in `out_dir` (see
 `experiments.results` for the folder's layout and what counts as done), so a stopped run, even
 one killed with SIGKILL, resumes where it was, and a damaged trial file is run again. Each trial
-is written atomically as soon as it ends: its files first, its JSON record last.
+is written atomically as soon as it ends: its files first, its JSON record last. One run at a
+time per folder: a second `run` into a folder another is writing is refused (an flock on
+`.lock`, released by the kernel even when the holder is killed).
 
 Where trials run:
 - serially in this process (`jobs=1`), BLAS limited to one thread (threadpoolctl);
@@ -21,6 +23,7 @@ is closed early (`linslam run ... | head -1`) the run carries on silently and wr
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
@@ -97,6 +100,24 @@ def _runnable(spec: ExperimentSpec) -> list[Trial]:
     for label, file in missing.items():
         print(f"linslam run: skipping graph {label!r}: {file} not found", file=sys.stderr)
     return [t for t in trials if t.graph.label not in missing]
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path) -> Iterator[None]:
+    """One run per results folder at a time (an flock, released even on SIGKILL)."""
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    with open(out / ".lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError("another `linslam run` is writing this results folder",
+                             source=str(out)) from None
+        yield
 
 
 def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str | None:
@@ -216,6 +237,13 @@ def run_experiment(
     spec = config if isinstance(config, ExperimentSpec) else load_spec(config, quick=quick)
     out = Path(out_dir)
     trials = _runnable(spec)
+    with _folder_lock(out):
+        return _run(spec, trials, out, jobs, scheduler, progress, retry_failed, optimum_cache,
+                    echo)
+
+
+def _run(spec: ExperimentSpec, trials: list[Trial], out: Path, jobs: int, scheduler: str | None,
+         progress: bool, retry_failed: bool, optimum_cache: str | None, echo: bool) -> RunResult:
     commit = _write_folder(spec, trials, out)
 
     def needed(t: Trial) -> bool:

@@ -14,6 +14,7 @@ from experiments.results import collect_results, stale_results
 from experiments.runner import run_experiment
 from experiments.spec import load_spec, parse_spec
 from experiments.trial import _rejections
+from linslam.errors import InputError
 from linslam.graph import EdgeKind
 from linslam.io import read_g2o, read_labels_csv, read_trajectory_csv
 from linslam.methods import _REGISTRY, register
@@ -185,3 +186,17 @@ def test_missing_real_file_stops_before_running_unless_optional(tmp_path, capsys
     assert main(["run", str(config), "-o", str(tmp_path / "b")]) == 0
     frame = pd.read_csv(tmp_path / "b" / "results.csv")
     assert frame.graph.tolist() == ["intel"]
+
+
+def test_one_run_per_folder(tiny, tmp_path):
+    import fcntl
+
+    from experiments.runner import _folder_lock
+
+    out = tmp_path / "res"
+    with _folder_lock(out):
+        with pytest.raises(InputError, match="another `linslam run` is writing"):
+            run_experiment(tiny, out)
+    assert run_experiment(load_spec(tiny, quick=True), out).ok  # released after the block
+    with open(out / ".lock") as fh:  # and free after the run
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)

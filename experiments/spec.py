@@ -44,11 +44,19 @@ Validation happens before anything runs: an unknown key anywhere, an unknown met
 kind, generator option or method config field (or a value the field's type refuses), a
 duplicate label, an empty or repeated seed list, an empty sweep list: each an `InputError` naming
 the key and the file. Several sweep keys expand as a cartesian product in the order written,
-labelled "base/k1=v1,k2=v2". With `quick` the variant is "quick", which is part of every trial's
-hash: quick trials never mix with (or reuse) full ones, even in the same results folder.
+labelled "base/k1=v1,k2=v2" (floats as Python writes them: 30.0, 1e-06).
 
-A trial is one (part, graph, seed, method); its id is a hash of its resolved description, so a
-results folder can be resumed and a changed spec never reuses a stale result.
+The quick variant: a part's own `[parts.quick]` is merged over the top-level `[quick]` (key by
+key; `graph_options` and `sweep` entry by entry). A label or sweep key it names must exist
+(top level: in some part; a part's: in that part); `graph_options` may not set a key a graph
+sweeps. `--quick` on a config without any quick table is an error. The variant ("quick") is part
+of every trial's hash: quick trials never mix with (or reuse) full ones, even in one folder.
+
+A trial is one (part, graph, seed, method); its id hashes its resolved description (experiment,
+part, variant, timing, seed, graph label/kind/file/options/optimum, method label/name/settings),
+so a results folder can be resumed and a changed spec never reuses a stale result. Rows get a
+`graph.<key>` column for each generator option the config gives (swept or fixed; the generator's
+own defaults are not columns) and a `set.<key>` column for each method setting.
 """
 
 from __future__ import annotations

@@ -88,6 +88,23 @@ def _scalar(v: Any) -> Any:
     return v if isinstance(v, (bool, int, float, str)) or v is None else None
 
 
+def _json_diagnostics(diagnostics: dict[str, Any]) -> dict[str, Any]:
+    """The back-end's diagnostics that fit in JSON: scalars, short lists of scalars, and the
+    rejected edges in full."""
+    out: dict[str, Any] = {}
+    for key, value in diagnostics.items():
+        if isinstance(value, (list, tuple, np.ndarray)):
+            items = np.asarray(value).ravel().tolist() if isinstance(value, np.ndarray) \
+                else list(value)
+            if key == "rejected_edges" or len(items) <= 1000:
+                cleaned = [_scalar(v) for v in items]
+                if all(c is not None or v is None for c, v in zip(cleaned, items, strict=True)):
+                    out[key] = cleaned
+        elif _scalar(value) is not None:
+            out[key] = _scalar(value)
+    return out
+
+
 def _file_text(write: Any) -> str:
     """The text a linslam.io writer produces, via a temporary file."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -195,8 +212,7 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             record["config"] = to_dict(config)
             est = method.solve(graph, config)
             record.update(config=est.config, phases=est.phases, backend_cost=est.cost,
-                          diagnostics={k: _scalar(v) for k, v in est.diagnostics.items()
-                                       if _scalar(v) is not None})
+                          diagnostics=_json_diagnostics(est.diagnostics))
             row.update(setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,
                        iterations=est.iterations, message=" ".join(est.message.split()))
             row.update(_rejections(graph, est.diagnostics))

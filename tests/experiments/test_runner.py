@@ -200,3 +200,13 @@ def test_one_run_per_folder(tiny, tmp_path):
     assert run_experiment(load_spec(tiny, quick=True), out).ok  # released after the block
     with open(out / ".lock") as fh:  # and free after the run
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def test_diagnostics_kept_in_the_trial_file():
+    from experiments.trial import _json_diagnostics
+
+    kept = _json_diagnostics({"rho": np.float64(1.5), "n": np.int64(3), "roots": [1.0, 2.0],
+                              "virtual_x": np.zeros(5, complex), "nan": math.nan,
+                              "rejected_edges": np.arange(2000), "long": list(range(2000))})
+    assert kept == {"rho": 1.5, "n": 3, "roots": [1.0, 2.0], "rejected_edges": list(range(2000))}
+    assert json.loads(json.dumps(kept)) == kept

@@ -37,7 +37,7 @@ from typing import Any
 
 from experiments.results import collect_results, read_trial, write_results
 from experiments.spec import ExperimentSpec, Trial, load_spec
-from experiments.trial import base_row, execute_trial, resolve_file
+from experiments.trial import TRIAL_BLAS_THREADS, base_row, execute_trial, resolve_file
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 
@@ -138,7 +138,7 @@ def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str |
     if source is not None and source.is_file():
         with atomic_write(out / "config.toml") as fh:
             fh.write(source.read_text(encoding="utf-8"))
-    env = environment()
+    env = environment() | {"trial_blas_threads": TRIAL_BLAS_THREADS}
     with atomic_write(out / "env.json") as fh:
         json.dump(env, fh, indent=1)
     commit = env["git"]["commit"]

@@ -34,6 +34,9 @@ from experiments.spec import GraphSpec, Trial
 from linslam.errors import InputError
 from linslam.graph import EdgeKind, PoseGraph
 
+TRIAL_BLAS_THREADS = 1
+"""BLAS/OpenMP threads a trial may use (threadpoolctl), wherever it runs."""
+
 SHARED_OPTIMUM_KEYS = frozenset({"f", "f_star", "f_ratio", "optimum_start", "flat_optimum",
                                  "extent"})
 """Keys of `accuracy_against_optimum` kept as they are; with a truth, its other (trajectory)
@@ -177,7 +180,7 @@ def base_row(trial: Trial, section: str) -> dict[str, Any]:
 
 
 def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = None,
-                  blas_limit: int | None = 1) -> dict[str, Any]:
+                  blas_limit: int | None = TRIAL_BLAS_THREADS) -> dict[str, Any]:
     """Run one trial; returns {"record": trial record, "files": {relative path: text}}.
 
     BLAS is limited to `blas_limit` threads while it runs (None: no limit).

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from experiments.spec import GraphSpec, Trial
-from linslam.errors import InputError
+from linslam.errors import InputError, LinslamError
 from linslam.graph import EdgeKind, PoseGraph
 
 TRIAL_BLAS_THREADS = 1
@@ -230,8 +230,8 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             rel = f"trials/{trial.trial_id}.g2o"
             files[rel] = _file_text(lambda p: write_g2o(p, graph, est.poses))
             row.update(estimate_file=rel, status=est.status)
-    except InputError as err:  # bad input or a back-end's refusal (SolverError): the row says
-        row["error"] = f"{type(err).__name__}: {err}"
+    except LinslamError as err:  # bad input, a back-end's refusal or failure: the row says
+        row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
     except Exception as err:  # unexpected: keep the traceback in the trial file
         row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
         record["traceback"] = traceback.format_exc()

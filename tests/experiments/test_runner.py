@@ -35,7 +35,9 @@ def test_rows_estimates_graph_files_and_environment(tiny, tmp_path):
     assert str(frame["set.memory_limit_gb"].dtype) == "float64"
     tiny_ekf = frame[frame.method == "ekf-tiny"]
     assert (tiny_ekf.status == "failed").all()
-    assert tiny_ekf.error.str.startswith("SolverError: ").all()
+    assert tiny_ekf.error.str.match(r"Solver(Input)?Error: ekf: 50 poses need a dense").all()
+    for trial_id in tiny_ekf.trial_id:  # an expected failure: no traceback
+        assert json.loads((out / "trials" / f"{trial_id}.json").read_text())["traceback"] is None
     ok = frame[frame.status != "failed"]
     assert (ok.reference == "truth").all() and (ok.blas_threads == 1).all()
     lm = ok[ok.method == "gtsam-lm"]

@@ -19,9 +19,16 @@ assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scatt
 graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
 already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
 pattern is reused across calls (`solve_edge_system`).
+
+Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
+added to the normal equations (then the pattern is the edges' plus the rows', factored with a
+pattern-keyed symbolic analysis) and, for the Gauss-Newton step, to the objective; with an
+absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothing held fixed).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -36,6 +43,9 @@ from linslam.se2 import (
     right_jacobian_inverse,
 )
 from linslam.types import ComplexArray, FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from linslam.linear.gps import PositionRows
 
 
 def rotation_matrices(theta: FloatArray) -> FloatArray:
@@ -96,32 +106,39 @@ def solve_edge_system(
     Aj: FloatArray,
     weight: FloatArray,
     residual: FloatArray,
-    fixed: int,
+    fixed: int | None,
     solver: Solver = "auto",
     ordering: Ordering = "auto",
     what: str = "system",
+    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
 ) -> FloatArray:
     """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
     ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s unknowns held at zero, assembled directly
-    into the reduced, fill-reducing-ordered pattern of the graph (cached)."""
+    into the reduced, fill-reducing-ordered pattern of the graph (cached). `fixed` None holds
+    nothing; `extra_normal` = (dH, dg), node-major (n k), is added (GPS rows)."""
     k = Ai.shape[2]
     backend = resolve_solver(solver)
-    pattern = block_pattern(i, j, n, k, fixed, ordering if backend == "cholmod" else "natural")
+    fixed_node = -1 if fixed is None else fixed
+    order = ordering if backend == "cholmod" else "natural"
+    pattern = block_pattern(i, j, n, k, fixed_node, order)
     H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
     g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
-    fact = factorize(
-        H, backend, what, preordered=backend == "cholmod", pattern_key=pattern.key
-    )
+    key: bytes | None = pattern.key
+    if extra_normal is not None:
+        dH, dg = extra_normal
+        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
     return np.asarray(pattern.expand(-fact.solve(pattern.gather(g))), dtype=np.float64)
 
 
 def solve_fixed(
-    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int, solver: Solver, what: str
+    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int | None, solver: Solver, what: str
 ) -> FloatArray:
-    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero."""
+    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero (None: none)."""
     size = H.shape[0]
     keep = np.ones(size, dtype=bool)
-    keep[k * fixed : k * fixed + k] = False
+    if fixed is not None:
+        keep[k * fixed : k * fixed + k] = False
     H_free = H[keep][:, keep]
     x = np.zeros(size)
     x[keep] = -factorize(H_free, solver, what).solve(g[keep])
@@ -131,12 +148,14 @@ def solve_fixed(
 def refine_positions_linear(
     graph: PoseGraph,
     theta: FloatArray,
-    anchor: int,
+    anchor: int | None,
     anchor_position: complex,
     solver: Solver = "auto",
+    extra: PositionRows | None = None,
     ordering: Ordering = "auto",
 ) -> ComplexArray:
-    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
+    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
+    `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
     n = graph.n_poses
     z = graph.measurement
     info = graph.information
@@ -148,8 +167,12 @@ def refine_positions_linear(
     # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
+    extra_normal = None
+    if extra is not None:
+        extra_normal = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
     step = solve_edge_system(
-        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement"
+        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement",
+        extra_normal,
     )
     return anchor_position + step[0::2] + 1j * step[1::2]
 
@@ -157,8 +180,9 @@ def refine_positions_linear(
 def gauss_newton_delta(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
+    extra: PositionRows | None = None,
     ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
@@ -168,7 +192,7 @@ def gauss_newton_delta(
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
     step = solve_edge_system(
         graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
-        ordering, "Gauss-Newton step",
+        ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
     )
     return step.reshape(-1, 3)
 
@@ -176,9 +200,10 @@ def gauss_newton_delta(
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
     halvings: int = 10,
+    extra: PositionRows | None = None,
     ordering: Ordering = "auto",
     cost_before: float | None = None,
 ) -> tuple[FloatArray, float, float, float]:
@@ -189,12 +214,17 @@ def gauss_newton_step(
     poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
     when the caller has it.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver, ordering)
-    before = graph_cost(graph, poses) if cost_before is None else cost_before
+    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
+
+    def cost(T: FloatArray) -> float:
+        c = graph_cost(graph, T)
+        return c if extra is None else c + extra.cost(T[:, 0] + 1j * T[:, 1])
+
+    before = cost(poses) if cost_before is None else cost_before
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))
-        after = graph_cost(graph, new)
+        after = cost(new)
         if after < before:
             return new, before, after, alpha
         alpha *= 0.5

@@ -174,6 +174,14 @@ class BlockPattern:
         out[keep] = r[self.index[keep]]
         return out
 
+    def reduce_matrix(self, H: sp.spmatrix) -> sp.csc_matrix:
+        """A full node-major (n k, n k) matrix in the reduced order, the fixed node's rows and
+        columns dropped."""
+        C = sp.coo_matrix(H)
+        r, c = self.index[C.row], self.index[C.col]
+        keep = (r >= 0) & (c >= 0)
+        return sp.csc_matrix((C.data[keep], (r[keep], c[keep])), shape=(self.size, self.size))
+
     def reduce_columns(self, A: sp.spmatrix) -> sp.csr_matrix:
         """A's columns (node-major unknowns) in the reduced order, the fixed node's dropped."""
         A = sp.csr_matrix(A)

@@ -219,16 +219,17 @@ def best_preset() -> LinearConfig:
     "paper" clearly once a Gauss-Newton step follows (1.069 against 1.19).
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (one process,
-    medians, BLAS pinned to one thread, a 2-core machine shared with other jobs at load ~16,
-    so noisy): `python -m experiments.bench --variants` (5 rounds): this preset 1.91 / 2.14 /
-    2.09x, "linear" only 1.04 / 1.08 / 1.09x, two steps 1.86 / 2.09 / 2.33x; a separate
-    interleaved run of the candidates alone (7 rounds): this preset 2.41 / 2.43 / 2.46x,
-    "linear" 1.67 / 1.29 / 1.29x, two steps 3.34 / 2.75 / 3.28x. A second step costs one more
-    3n Gauss-Newton factorization, so it is structurally 35-50 % dearer than one; the first
-    bench's tie is noise. Strictly, only "linear" stays within 2x; one Gauss-Newton step
-    exceeds the budget by 0-25 % depending on the run, and we chose it over "linear", whose
-    f/f* is 5-19 % worse on the real files and whose ATE is worse than LAGO's on intel and
-    city10000. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
+    medians, BLAS pinned to one thread, on a 2-core machine shared with other jobs at load
+    15-17, so noisy), in three runs: this preset 1.91 / 2.14 / 2.09x, 2.41 / 2.43 / 2.46x and
+    2.62 / 2.50 / 2.96x (the committed experiments/bench_baseline.json); "linear" only 1.04 /
+    1.08 / 1.09x, 1.67 / 1.29 / 1.29x and 0.91 / 1.04 / 1.28x; two steps 3.34 / 2.75 / 3.28x
+    in the interleaved run of the candidates alone (the bench runs put it at 1.9-3.3x, below
+    one step on some graphs: noise; a second step costs one more 3n factorization). Strictly,
+    only "linear" stays within 2x; one Gauss-Newton step exceeds the budget by 0-50 %
+    depending on the run. We chose it over "linear", whose f/f* is 5-19 % worse on the real
+    files and whose ATE against the optimum is worse than LAGO's on intel and city10000 (0.053
+    and 0.20 m against 0.017 and 0.0047 m): the budget is the rule's, the deviation is
+    reported. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
     `position_refinement=linear` to keep the budget strictly.
     """
     return LinearConfig(

@@ -1,21 +1,51 @@
-"""`linslam run CONFIG.toml -o RESULTS_DIR`: run an experiment (see experiments/)."""
+"""`linslam run CONFIG.toml -o RESULTS_DIR`: run (or resume) an experiment (see experiments/).
+
+The config is validated in full before any trial runs (a bad key, method or kind is exit 2).
+Progress goes to stderr (a tqdm bar on a terminal); stdout gets one tab-separated line per
+finished trial (status, part, graph, seed, method, ate_rmse=..., trial seconds) and then
+`results: PATH` of `results.csv`. Exit 0 when every trial has a record (failed trials are rows
+with their error), 1 when some did not finish (a worker died; run again to resume).
+When stdout is closed early (`linslam run ... | head -1`) the run carries on without it and
+still writes every trial and the results tables.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+from linslam.cli._common import positive_int
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run an experiment config into a results directory")
     p.add_argument("config", help="experiment TOML")
     p.add_argument("-o", "--output", required=True, help="results directory (resumable)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel trials (default 1)")
-    p.add_argument("--scheduler", help="dask.distributed scheduler address")
+    p.add_argument("--quick", action="store_true",
+                   help="run the [quick] variant (its trials hash apart from the full ones)")
+    p.add_argument("--jobs", type=positive_int, default=1,
+                   help="parallel trials in a local process pool (default 1); BLAS is pinned to "
+                        "one thread per worker")
+    p.add_argument("--scheduler", help="run the trials on this dask.distributed scheduler "
+                                       "(needs the `dask` extra)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run again the trials whose status is failed")
+    p.add_argument("--optimum-cache",
+                   help="folder of the best-known optimum cache (default: the user cache)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from experiments.runner import run_experiment
+    from experiments.spec import load_spec
 
-    run_experiment(args.config, args.output, jobs=args.jobs, scheduler=args.scheduler)
-    return 0
+    spec = load_spec(args.config, quick=args.quick)
+    progress = not args.no_progress and sys.stderr.isatty()
+    result = run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,
+                            progress=progress, retry_failed=args.retry_failed,
+                            optimum_cache=args.optimum_cache, echo=True)
+    if not result.ok:
+        print(f"linslam run: {len(result.missing)} trial(s) did not finish; run again to "
+              "complete them", file=sys.stderr)
+    return 0 if result.ok else 1

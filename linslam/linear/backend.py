@@ -13,9 +13,17 @@
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
 6. refinement (beyond the paper): optional second linear solve, optional Gauss-Newton step.
 
+GPS (paper section 4.2, Procedure 8; `linslam.linear.gps`): the fixes' equations on node
+positions are substituted onto the virtual points and stacked with the edge equations in step
+1, and the same rows enter every refinement. With absolute GPS equations (`gps_mode`
+"absolute" or "both", beyond the paper) the system is non-homogeneous and fixes gauge and scale
+by itself: no anchor is fixed (all 2n virtual points are unknowns) and there is no rho.
+
 The output is put in the graph's frame: the anchor gets the pose the file gives it
-(`graph.initial[anchor]`), or the identity when the file has no poses. Registered as `linear`
-(the paper preset), `linear-paper` and `linear-best`.
+(`graph.initial[anchor]`), or the identity when the file has no poses. With GPS the estimate
+in the GPS planar frame is `diagnostics["poses_gps"]` (directly for absolute equations, through
+the similarity fitted to the fixes for triangles), the frame named by `diagnostics["gps_frame"]`.
+Registered as `linear` (the paper preset), `linear-paper` and `linear-best`.
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.config import to_dict
 from linslam.cost import graph_cost
-from linslam.errors import SolverError
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
@@ -42,13 +50,28 @@ from linslam.linear.equations import (
     node_positions,
     stack,
 )
+from linslam.linear.gps import (
+    GpsEquations,
+    apply_similarity,
+    gps_equations,
+    scale_from_distances,
+    similarity_to_fixes,
+    weight_calibration,
+)
 from linslam.linear.refine import gauss_newton_step, refine_positions_linear
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
-from linslam.linear.sparse_solve import Factorization, Solver, factorize, normal_matrix
+from linslam.linear.sparse_solve import (
+    Factorization,
+    Solver,
+    factorize,
+    normal_matrix,
+    resolve_solver,
+)
+from linslam.linear.structure import BlockPattern, Ordering, block_pattern
 from linslam.methods import register
 from linslam.outliers import solve_with_removal
-from linslam.types import ComplexArray, FloatArray
+from linslam.types import ComplexArray, FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -66,46 +89,125 @@ class AnchoredSolution:
 
 
 def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
-    """The pose whose frame fixes the gauge; `SolverError` when out of range."""
+    """The pose whose frame fixes the gauge; `SolverInputError` when out of range."""
     a = graph.anchor if config.anchor is None else int(config.anchor)
     if not 0 <= a < graph.n_poses:
-        raise SolverError(f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})")
+        raise SolverInputError(
+            f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})"
+        )
     return a
 
 
+def edge_blocks(system: EquationSystem, i: IntArray, j: IntArray) -> ComplexArray | None:
+    """Per-edge Hermitian blocks J^H W J (m, 4, 4) over (p_ix, p_iy, p_jx, p_jy) of the first
+    2m rows of `system` when they are the edge equations of (i, j) as `build_edge_equations`
+    lays them out, else None."""
+    m = len(i)
+    A = system.matrix
+    if A.shape[0] < 2 * m or not np.array_equal(A.indptr[: 2 * m + 1], np.arange(2 * m + 1) * 3):
+        return None
+    cols = np.empty((m, 2, 3), dtype=np.int64)
+    cols[:, :, 0], cols[:, :, 1] = (2 * i)[:, None], (2 * i + 1)[:, None]
+    cols[:, 0, 2], cols[:, 1, 2] = 2 * j, 2 * j + 1
+    if not np.array_equal(A.indices[: 6 * m], cols.reshape(-1)):
+        return None
+    data = A.data[: 6 * m].reshape(m, 2, 3)
+    J = np.zeros((m, 2, 4), dtype=np.complex128)
+    J[:, 0, :3] = data[:, 0]
+    J[:, 1, :2], J[:, 1, 3] = data[:, 1, :2], data[:, 1, 2]
+    WJ = system.weight[: 2 * m].reshape(m, 2, 1) * J
+    return np.asarray(np.swapaxes(J.conj(), 1, 2) @ WJ)
+
+
+def virtual_normal_matrix(
+    system: EquationSystem, pattern: BlockPattern, edges: tuple[IntArray, IntArray] | None
+) -> tuple[sp.csc_matrix, bytes | None]:
+    """The reduced normal matrix A_sub^H W A_sub in `pattern`'s order, and its pattern key
+    (None when rows beyond the edge equations change the pattern)."""
+    blocks = None if edges is None else edge_blocks(system, *edges)
+    if blocks is None:
+        return normal_matrix(pattern.reduce_columns(system.matrix), system.weight), None
+    M = pattern.matrix(blocks)
+    m2 = 2 * len(edges[0]) if edges is not None else 0
+    if system.n_equations == m2:
+        return M, pattern.key
+    extra = pattern.reduce_columns(system.matrix[m2:])
+    return sp.csc_matrix(M + normal_matrix(extra, system.weight[m2:])), None
+
+
 def solve_anchored(
-    system: EquationSystem, anchor: int, axis_length: float, solver: Solver = "auto"
+    system: EquationSystem,
+    anchor: int,
+    axis_length: float,
+    solver: Solver = "auto",
+    ordering: Ordering = "auto",
+    edges: tuple[IntArray, IntArray] | None = None,
 ) -> AnchoredSolution:
-    """Weighted least squares with the anchor's virtual points at (L rho, i L rho)."""
+    """Weighted least squares with the anchor's virtual points at (L rho, i L rho).
+
+    With `edges` (the graph's (i, j)) the normal matrix is assembled from per-edge blocks into
+    the graph's cached reduced pattern (`structure.block_pattern`); otherwise it is formed by
+    sparse products on the reduced columns. Either way no column slice of A is formed: the
+    anchor's columns enter through A @ v_anchor.
+    """
     t0 = time.perf_counter()
     size = system.n_virtual
+    n = size // 2
     fixed = np.array([2 * anchor, 2 * anchor + 1])
-    keep = np.ones(size, dtype=bool)
-    keep[fixed] = False
-    A = sp.csc_matrix(system.matrix)
-    A_sub = A[:, keep]
+    backend = resolve_solver(solver)
+    order = ordering if backend == "cholmod" else "natural"
+    if edges is not None:
+        pattern = block_pattern(edges[0], edges[1], n, 2, anchor, order)
+    else:
+        none = np.zeros(0, dtype=np.int64)
+        pattern = block_pattern(none, none, n, 2, anchor, "natural")
+    A = sp.csr_matrix(system.matrix)
     anchor_unit = np.array([axis_length, 1j * axis_length])
-    b1 = -(A[:, fixed] @ anchor_unit)  # the anchor's columns moved to the right, per unit rho
+    v_anchor = np.zeros(size, dtype=np.complex128)
+    v_anchor[fixed] = anchor_unit
+    b1 = -(A @ v_anchor)  # the anchor's columns moved to the right, per unit rho
     w = system.weight
-    M = normal_matrix(A_sub, w)
-    fact = factorize(M, solver, "linear: the virtual-point system")
+    M, key = virtual_normal_matrix(system, pattern, edges)
+    fact = factorize(
+        M, backend, "linear: the virtual-point system", ordering,
+        preordered=edges is not None and backend == "cholmod", pattern_key=key,
+    )
     t1 = time.perf_counter()
-    AhW = A_sub.conj().T @ sp.diags(w)
+    AhW = A.conj().T.tocsr()
     homogeneous = not np.any(system.rhs)
     targets = b1[:, None] if homogeneous else np.stack([b1, system.rhs], axis=1)
-    rhs = AhW @ targets
-    x = np.asarray(fact.solve(np.asarray(rhs)))
+
+    def normal_rhs(r: ComplexArray) -> ComplexArray:
+        return np.asarray(pattern.gather(AhW @ (w[:, None] * r)))
+
+    x = np.asarray(fact.solve(normal_rhs(targets)))
     # one step of iterative refinement on the least-squares residual: the normal equations
     # square the condition number, the correction recovers what that loses
-    x = x + np.asarray(fact.solve(np.asarray(AhW @ (targets - A_sub @ x))))
-    v1 = np.zeros(size, dtype=np.complex128)
-    v0 = np.zeros(size, dtype=np.complex128)
-    v1[keep], v1[fixed] = x[:, 0], anchor_unit
-    if not homogeneous:
-        v0[keep] = x[:, 1]
+    x = x + np.asarray(fact.solve(normal_rhs(targets - A @ pattern.expand(x))))
+    full = pattern.expand(x)
+    v1 = full[:, 0].copy()
+    v1[fixed] = anchor_unit
+    v0 = full[:, 1].copy() if not homogeneous else np.zeros(size, dtype=np.complex128)
     if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
     return AnchoredSolution(v0, v1, fact, t1 - t0, time.perf_counter() - t1)
+
+
+def solve_free(system: EquationSystem, solver: Solver = "auto") -> AnchoredSolution:
+    """Weighted least squares on all 2n virtual points, nothing fixed: for non-homogeneous
+    systems whose constant terms fix the gauge (absolute GPS equations). v = v0, v1 = 0."""
+    t0 = time.perf_counter()
+    A = sp.csc_matrix(system.matrix)
+    M = normal_matrix(A, system.weight)
+    fact = factorize(M, solver, "linear: the virtual-point system with absolute GPS equations")
+    t1 = time.perf_counter()
+    AhW = A.conj().T @ sp.diags(system.weight)
+    x = np.asarray(fact.solve(np.asarray(AhW @ system.rhs)))
+    x = x + np.asarray(fact.solve(np.asarray(AhW @ (system.rhs - A @ x))))
+    if not np.all(np.isfinite(x)):
+        raise SolverError("linear: the virtual-point solve produced non-finite values")
+    v1 = np.zeros(system.n_virtual, dtype=np.complex128)
+    return AnchoredSolution(x, v1, fact, t1 - t0, time.perf_counter() - t1)
 
 
 @dataclass(frozen=True)
@@ -118,10 +220,25 @@ class VirtualStage:
     system: EquationSystem
     solution: AnchoredSolution
     build_s: float
+    gps: GpsEquations | None = None
+    """The GPS equations stacked into `system` (None: the graph has no fixes)."""
+    gps_calibration: float | None = None
+    """The factor applied to the GPS rows' weights in `system` (`gps.weight_calibration`)."""
+    gps_build_s: float = 0.0
+    """Time spent building the GPS equations (part of `build_s`)."""
+
+    @property
+    def free(self) -> bool:
+        """True when absolute GPS equations fix the gauge (no anchor, no rho)."""
+        return self.gps is not None and self.gps.rows is not None and self.gps.absolute
 
 
 #: the config fields a `VirtualStage` depends on
-STAGE_FIELDS = ("axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "anchor")
+STAGE_FIELDS = (
+    "axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "ordering", "anchor",
+    "gps_mode", "gps_adjacent", "delta_req", "f_max", "p_thres", "gps_eps_thres",
+    "gps_weighting", "gps_projection", "gps_seed",
+)
 
 
 def solve_virtual(
@@ -134,11 +251,24 @@ def solve_virtual(
     system = build_edge_equations(
         graph, config.axis_length, config.equation_form, config.eps_thres, config.edge_variance
     )
+    t_gps = time.perf_counter()
+    gps = gps_equations(graph, config) if graph.gps is not None else None
+    calibration = None
+    if gps is not None and gps.rows is not None:
+        calibration = weight_calibration(graph, config, system)
+        system = stack(system, gps.rows.virtual(calibration))
+    gps_s = time.perf_counter() - t_gps
     if extra is not None:
         system = stack(system, extra)
     build_s = time.perf_counter() - t
-    sol = solve_anchored(system, anchor, config.axis_length, config.solver)
-    return VirtualStage(config, anchor, system, sol, build_s)
+    if gps is not None and gps.rows is not None and gps.absolute:
+        sol = solve_free(system, config.solver)
+    else:
+        sol = solve_anchored(
+            system, anchor, config.axis_length, config.solver, config.ordering,
+            (graph.i, graph.j),
+        )
+    return VirtualStage(config, anchor, system, sol, build_s, gps, calibration, gps_s)
 
 
 def solve_linear(
@@ -169,10 +299,30 @@ def finish_linear(
     L = config.axis_length
     phases = {"build": stage.build_s, "factorize": sol.factorize_s, "solve": sol.solve_s}
 
+    gps = stage.gps
+    rows = gps.rows if gps is not None else None
+    fixed_anchor: int | None = None if stage.free else anchor
     t = time.perf_counter()
-    J = scale_polynomial(graph, sol.virtual0, sol.virtual1, L, config.scale_terms)
-    choice = choose_scale(J)
-    virtual = sol.virtual0 + choice.rho * sol.virtual1
+    scale_diag: dict = {}
+    if stage.free:
+        rho, scale_message = 1.0, "gauge and scale fixed by absolute GPS equations"
+    else:
+        J = scale_polynomial(graph, sol.virtual0, sol.virtual1, L, config.scale_terms)
+        choice = choose_scale(J)
+        rho, scale_message = choice.rho, choice.message
+        scale_diag = dict(
+            scale_coefficients=choice.coefficients.tolist(),
+            scale_roots=[[float(z.real), float(z.imag)] for z in choice.roots],
+            scale_roots_real=choice.is_real.tolist(),
+            scale_J_at_roots=choice.J_at_roots.tolist(),
+            scale_J2_at_roots=choice.second_derivative.tolist(),
+        )
+        if config.scale_from_gps and rows is not None and gps is not None:
+            rho_gps = scale_from_distances(gps, node_positions(sol.virtual1))
+            if rho_gps is not None and rho_gps > 0:  # beyond the paper
+                scale_diag["rho_procedure7"] = rho
+                rho, scale_message = rho_gps, "rho fitted to the GPS distances (scale_from_gps)"
+    virtual = sol.virtual0 + rho * sol.virtual1
     virtual_x, virtual_y = virtual[0::2], virtual[1::2]
     positions = node_positions(virtual)
     phases["scale"] = time.perf_counter() - t
@@ -187,25 +337,51 @@ def finish_linear(
     t = time.perf_counter()
     diagnostics: dict = {}
     iterations = 0
-    message = f"rho = {choice.rho:.6g} ({choice.message})"
-    gps_unused = stage.system.matrix.shape[0] == 2 * graph.n_edges
-    if graph.gps is not None and len(graph.gps) and gps_unused:
-        # GPS triangles (paper section 4.2) arrive with the GPS issue; say so, never silently
-        message += f"; {len(graph.gps)} GPS fixes not used (no GPS equations yet)"
+    message = f"rho = {rho:.6g} ({scale_message})"
+    if gps is not None:
+        message += "; " + gps.summary()
     if config.position_refinement in ("linear", "gauss-newton"):
-        positions = refine_positions_linear(graph, theta, anchor, positions[anchor], config.solver)
+        positions = refine_positions_linear(
+            graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows,
+            ordering=config.ordering,
+        )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
-        poses, before, after, alpha = gauss_newton_step(graph, poses, anchor, config.solver)
-        accepted = alpha > 0
-        iterations = 1
+        alphas: list[float] = []
+        before: float | None = None
+        after: float | None = None
+        for _ in range(config.gauss_newton_steps):
+            poses, cost_in, after, alpha = gauss_newton_step(
+                graph, poses, fixed_anchor, config.solver, extra=rows,
+                ordering=config.ordering, cost_before=after,
+            )
+            before = cost_in if before is None else before
+            alphas.append(alpha)
+            if alpha == 0:  # no step lowered the cost: the next would start from the same point
+                break
+        accepted = alphas[0] > 0
+        iterations = len(alphas)
         diagnostics.update(
-            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alpha
+            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alphas[0],
+            gn_steps=alphas,
         )
-        message += f"; Gauss-Newton step x{alpha:g}" if accepted else "; Gauss-Newton step rejected"
+        steps = ", ".join(f"x{a:g}" for a in alphas)
+        message += f"; Gauss-Newton steps {steps}" if accepted else "; Gauss-Newton step rejected"
         message += f" (cost {before:.6g} -> {after:.6g})"
     phases["refinement"] = time.perf_counter() - t
 
+    if gps is not None:
+        diagnostics.update(gps.diagnostics(), gps_weight_calibration=stage.gps_calibration,
+                           gps_build_s=stage.gps_build_s)
+        if rows is not None and gps.fixes is not None:
+            if stage.free:
+                poses_gps = poses.copy()
+            else:
+                a, b = similarity_to_fixes(poses[:, 0] + 1j * poses[:, 1], gps.fixes)
+                poses_gps = apply_similarity(poses, a, b)
+                diagnostics["gps_similarity"] = [abs(a), float(np.angle(a)), b.real, b.imag]
+            diagnostics["poses_gps"] = poses_gps
+            diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
     poses = to_graph_frame(graph, poses, anchor)
     r = system.matrix @ virtual - system.rhs
     diagnostics.update(
@@ -213,13 +389,9 @@ def finish_linear(
         anchor=anchor,
         solver=sol.factorization.backend,
         min_pivot=sol.factorization.min_pivot,
-        rho=choice.rho,
-        scale_message=choice.message,
-        scale_coefficients=choice.coefficients.tolist(),
-        scale_roots=[[float(z.real), float(z.imag)] for z in choice.roots],
-        scale_roots_real=choice.is_real.tolist(),
-        scale_J_at_roots=choice.J_at_roots.tolist(),
-        scale_J2_at_roots=choice.second_derivative.tolist(),
+        rho=rho,
+        scale_message=scale_message,
+        **scale_diag,
         n_equations=system.n_equations,
         n_degenerate=int(np.count_nonzero(system.degenerate)),
         n_degenerate_x=int(np.count_nonzero(system.degenerate == COINCIDES_X)),

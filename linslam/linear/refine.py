@@ -15,10 +15,20 @@ with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(
 (the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective
 decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
-assemble their normal matrices from per-edge blocks with one vectorised COO construction.
+assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scattered into the
+graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
+already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
+pattern is reused across calls (`solve_edge_system`).
+
+Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
+added to the normal equations (then the pattern is the edges' plus the rows', factored with a
+pattern-keyed symbolic analysis) and, for the Gauss-Newton step, to the objective; with an
+absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothing held fixed).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,14 +36,41 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.cost import edge_residuals, graph_cost
 from linslam.graph import PoseGraph
-from linslam.linear.sparse_solve import Solver, factorize
+from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
+from linslam.linear.structure import Ordering, block_pattern
+from linslam.se2 import (
+    right_jacobian,  # noqa: F401  (re-exported; it lived here before)
+    right_jacobian_inverse,
+)
 from linslam.types import ComplexArray, FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from linslam.linear.gps import PositionRows
 
 
 def rotation_matrices(theta: FloatArray) -> FloatArray:
     """R(theta), shape (..., 2, 2)."""
     c, s = np.cos(theta), np.sin(theta)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def edge_normal_blocks(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
+    """Per-edge normal blocks J^T W J (m, 2k, 2k) over (x_i, x_j), J = [Ai Aj] (m, d, 2k)."""
+    J = np.concatenate([Ai, Aj], axis=2)
+    return np.asarray(np.swapaxes(J, 1, 2) @ (weight @ J))
+
+
+def edge_gradient(
+    i: IntArray, j: IntArray, Ai: FloatArray, Aj: FloatArray, weight: FloatArray,
+    residual: FloatArray, n: int,
+) -> FloatArray:
+    """g = sum_e J_e^T W_e r_e, node-major (n k,)."""
+    k = Ai.shape[2]
+    off = np.arange(k)
+    Wr = np.einsum("mab,mb->ma", weight, residual)
+    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
+    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
+    return np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
 
 
 def assemble_normal(
@@ -48,40 +85,60 @@ def assemble_normal(
     """Normal equations of sum_e ||Ai_e x_i + Aj_e x_j + residual_e||^2_{weight_e}.
 
     Blocks are (m, d, k) for d-dimensional residuals and k unknowns per node; returns
-    (H, g) with H = sum J^T W J (size n k) and g = sum J^T W r, so the step is -H^-1 g.
+    (H, g) with H = sum J^T W J (size n k, node-major, no unknown held) and g = sum J^T W r,
+    so the step is -H^-1 g. (`solve_edge_system` solves the same system without forming the
+    full H.)
     """
     k = Ai.shape[2]
-    WAi, WAj = weight @ Ai, weight @ Aj
-    AiT, AjT = np.swapaxes(Ai, 1, 2), np.swapaxes(Aj, 1, 2)
-    blocks = {(0, 0): AiT @ WAi, (1, 1): AjT @ WAj, (0, 1): AiT @ WAj, (1, 0): AjT @ WAi}
-    node = (i, j)
-    rows, cols, vals = [], [], []
-    off = np.arange(k)
-    for (a, b), blk in blocks.items():
-        rows.append((k * node[a])[:, None, None] + off[None, :, None] + 0 * off[None, None, :])
-        cols.append((k * node[b])[:, None, None] + off[None, None, :] + 0 * off[None, :, None])
-        vals.append(blk)
-    H = sp.coo_matrix(
-        (
-            np.concatenate([v.ravel() for v in vals]),
-            (np.concatenate([r.ravel() for r in rows]), np.concatenate([c.ravel() for c in cols])),
-        ),
-        shape=(n * k, n * k),
-    ).tocsc()
-    Wr = np.einsum("mab,mb->ma", weight, residual)
-    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
-    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
-    g = np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
-    return H, g
+    blocks = edge_normal_blocks(Ai, Aj, weight)
+    local = np.concatenate([(k * i)[:, None] + np.arange(k), (k * j)[:, None] + np.arange(k)], 1)
+    rows = np.broadcast_to(local[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(local[:, None, :], blocks.shape).ravel()
+    H = sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n * k, n * k)).tocsc()
+    return H, edge_gradient(i, j, Ai, Aj, weight, residual, n)
+
+
+def solve_edge_system(
+    i: IntArray,
+    j: IntArray,
+    n: int,
+    Ai: FloatArray,
+    Aj: FloatArray,
+    weight: FloatArray,
+    residual: FloatArray,
+    fixed: int | None,
+    solver: Solver = "auto",
+    ordering: Ordering = "auto",
+    what: str = "system",
+    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
+) -> FloatArray:
+    """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
+    ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s unknowns held at zero, assembled directly
+    into the reduced, fill-reducing-ordered pattern of the graph (cached). `fixed` None holds
+    nothing; `extra_normal` = (dH, dg), node-major (n k), is added (GPS rows)."""
+    k = Ai.shape[2]
+    backend = resolve_solver(solver)
+    fixed_node = -1 if fixed is None else fixed
+    order = ordering if backend == "cholmod" else "natural"
+    pattern = block_pattern(i, j, n, k, fixed_node, order)
+    H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
+    g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
+    key: bytes | None = pattern.key
+    if extra_normal is not None:
+        dH, dg = extra_normal
+        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
+    return np.asarray(pattern.expand(-fact.solve(pattern.gather(g))), dtype=np.float64)
 
 
 def solve_fixed(
-    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int, solver: Solver, what: str
+    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int | None, solver: Solver, what: str
 ) -> FloatArray:
-    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero."""
+    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero (None: none)."""
     size = H.shape[0]
     keep = np.ones(size, dtype=bool)
-    keep[k * fixed : k * fixed + k] = False
+    if fixed is not None:
+        keep[k * fixed : k * fixed + k] = False
     H_free = H[keep][:, keep]
     x = np.zeros(size)
     x[keep] = -factorize(H_free, solver, what).solve(g[keep])
@@ -91,11 +148,14 @@ def solve_fixed(
 def refine_positions_linear(
     graph: PoseGraph,
     theta: FloatArray,
-    anchor: int,
+    anchor: int | None,
     anchor_position: complex,
     solver: Solver = "auto",
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
 ) -> ComplexArray:
-    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
+    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
+    `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
     n = graph.n_poses
     z = graph.measurement
     info = graph.information
@@ -107,59 +167,64 @@ def refine_positions_linear(
     # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
-    H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
-    step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
+    extra_normal = None
+    if extra is not None:
+        extra_normal = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
+    step = solve_edge_system(
+        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement",
+        extra_normal,
+    )
     return anchor_position + step[0::2] + 1j * step[1::2]
 
 
-def right_jacobian(xi: FloatArray) -> FloatArray:
-    """Right Jacobian Jr of SE(2)'s Exp at xi = (vx, vy, omega): Exp(xi + d) ~ Exp(xi) Exp(Jr d)."""
-    v1, v2, w = xi[:, 0], xi[:, 1], xi[:, 2]
-    small = np.abs(w) < 1e-4
-    ws = np.where(small, 1.0, w)
-    w2 = w * w
-    a = np.where(small, 1.0 - w2 / 6.0, np.sin(ws) / ws)  # sin w / w
-    b = np.where(small, w / 2.0 - w * w2 / 24.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
-    c = np.where(small, w / 6.0 - w * w2 / 120.0, (ws - np.sin(ws)) / ws**2)  # (w - sin w)/w^2
-    d = np.where(small, 0.5 - w2 / 24.0, (1.0 - np.cos(ws)) / ws**2)  # (1 - cos w)/w^2
-    J = np.zeros((len(xi), 3, 3))
-    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = a, b, v1 * c - v2 * d
-    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -b, a, v1 * d + v2 * c
-    J[:, 2, 2] = 1.0
-    return J
-
-
 def gauss_newton_delta(
-    graph: PoseGraph, poses: FloatArray, anchor: int, solver: Solver = "auto"
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int | None,
+    solver: Solver = "auto",
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
     T_ij = se2.between(poses[graph.i], poses[graph.j])
-    Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
+    Jinv = right_jacobian_inverse(e)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
-    H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
-    return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
+    step = solve_edge_system(
+        graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
+        ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
+    )
+    return step.reshape(-1, 3)
 
 
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
     halvings: int = 10,
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
+    cost_before: float | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
 
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
-    poses are returned unchanged with step length 0.
+    poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
+    when the caller has it.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver)
-    before = graph_cost(graph, poses)
+    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
+
+    def cost(T: FloatArray) -> float:
+        c = graph_cost(graph, T)
+        return c if extra is None else c + extra.cost(T[:, 0] + 1j * T[:, 1])
+
+    before = cost(poses) if cost_before is None else cost_before
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))
-        after = graph_cost(graph, new)
+        after = cost(new)
         if after < before:
             return new, before, after, alpha
         alpha *= 0.5

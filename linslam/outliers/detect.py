@@ -23,15 +23,16 @@ Defaults, measured on the manhattan generator at its default size (3500 poses, a
 loop closures), 5 % and 10 % false loop closures of each Vertigo policy, seeds 0-4, 40 graphs
 (precision / recall of the removal, pooled):
 
-    policy        default (length 4, drop, iterate)   length 5   length 4, keep
-    random        0.27 / 1.00                         0.45 / 1.00   0.92 / 0.01
-    local         0.27 / 1.00                         0.45 / 0.99   0.96 / 0.12
-    group         0.10 / 0.31                         0.17 / 0.28   0.36 / 0.06
-    local-group   0.11 / 0.34                         0.17 / 0.29   0.36 / 0.10
+    policy        default (length 5, drop, iterate)   length 4      length 5, keep
+    random        0.45 / 1.00                         0.27 / 1.00   1.00 / 0.02
+    local         0.45 / 0.99                         0.27 / 1.00   0.95 / 0.23
+    group         0.17 / 0.28                         0.10 / 0.31   0.39 / 0.09
+    local-group   0.17 / 0.29                         0.11 / 0.34   0.37 / 0.14
 
 Precision is bounded by support, not by the fences: a random false closure lies on no short
 cycle, and neither do the genuine closures without a cycle of at most `outlier_max_length`
-edges (18 % of them at 4, 4 % at 5), so "drop" removes both and "keep" neither. Verified
+edges (18 % of them at 4, 4 % at 5), so "drop" removes both and "keep" neither.
+(`min_support` 2 and no iteration were worse in the same sweep.) Verified
 edges are decided well: with the propagated-noise floor almost no supported genuine edge is
 flagged. Group outliers (a + k, b + k) with one shared false transform support each other
 through the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them; that

@@ -36,13 +36,13 @@ class OutlierKnobs:
     outlier_max_paths: int = 4
     """At most this many alternatives of each length (parallel edge, 2 and 3 edges) per edge,
     those with the lowest summed prior outlier probability."""
-    outlier_max_length: int = 4
+    outlier_max_length: int = 5
     """Longest path composed, in edges: 3 is the paper's (parallel edges, 2- and 3-edge
     paths); 4 and 5 are beyond the paper. On the generator's Manhattan graphs 45 % of the
     genuine loop closures lie on no cycle of at most 3 edges, 18 % on none of at most 4 and
-    4 % on none of at most 5, so longer paths verify more of them (random outliers, drop:
-    precision 0.08 at 3, 0.13-0.27 at 4, 0.24-0.45 at 5); 4 is the default because 5 costs
-    about twice as much on city10000."""
+    4 % on none of at most 5, so longer paths verify more of them (random outliers, drop,
+    iterate: precision 0.08 at 3, 0.27 at 4, 0.45 at 5, recall 1.00). 5 is the default: on
+    city10000 the whole step takes 0.69 s (4: 0.32 s, 3 without iterating: 0.10 s)."""
     outlier_min_support: int = 1
     """Fewest alternative transforms for the IQR test to decide an edge; with fewer the edge
     follows `outlier_unsupported`. 1: a single path already separates a gross outlier from
@@ -76,8 +76,9 @@ class OutlierKnobs:
     """Repeat the test with only the kept edges as support until the kept set stops changing
     (at most `MAX_PASSES` = 10 passes): a removed edge no longer supports others. Default on:
     in the measurement a genuine edge whose few paths ran through a false closure was flagged
-    in the first pass and cleared in the second (random, drop, length 4: precision 0.26 ->
-    0.27, recall 0.94 -> 1.00); usually 2 passes."""
+    in the first pass and cleared in the second (random, drop, length 5: precision 0.43 ->
+    0.45, recall 0.94 -> 1.00); usually 2 passes, the later ones re-enumerating only the
+    edges whose selected paths lost an edge."""
 
     def __post_init__(self) -> None:
         validate_outlier_knobs(self)

@@ -13,7 +13,9 @@ s = min(1, 2 phi / (phi + d^2)), Agarwal et al. 2013).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -82,6 +84,22 @@ def dcs_weight(d: FloatArray, phi: float) -> FloatArray:
     return np.where(d2 > phi, (2.0 * phi / (phi + d2)) ** 2, 1.0)
 
 
+def _solve_with_kernel(
+    graph: PoseGraph,
+    config: HuberLMConfig | CauchyLMConfig | DcsLMConfig,
+    initial: FloatArray | Estimate | None,
+    method: str,
+    m_estimator: Any,
+    weight: Callable[[FloatArray, float], FloatArray],
+) -> Estimate:
+    """LM with `Robust.Create(m_estimator.Create(k), Gaussian.Information(I))` on every edge,
+    k = config.kernel_k; `weight(d, k)` is the same kernel's weight in numpy (for
+    `rejected_edges`)."""
+    k = float(config.kernel_k)
+    kernel = RobustKernel(m_estimator.Create(k), lambda d: weight(d, k), config.rejected_weight)
+    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)
+
+
 def solve_lm_huber(
     graph: PoseGraph,
     config: HuberLMConfig | None = None,
@@ -91,13 +109,9 @@ def solve_lm_huber(
 ) -> Estimate:
     """LM with `Robust.Create(mEstimator.Huber(k), Gaussian.Information(I))` on every edge."""
     config = config or HuberLMConfig()
-    k = float(config.kernel_k)
-    kernel = RobustKernel(
-        gtsam.noiseModel.mEstimator.Huber.Create(k),
-        lambda d: huber_weight(d, k),
-        config.rejected_weight,
+    return _solve_with_kernel(
+        graph, config, initial, method, gtsam.noiseModel.mEstimator.Huber, huber_weight
     )
-    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)
 
 
 def solve_lm_cauchy(
@@ -109,13 +123,9 @@ def solve_lm_cauchy(
 ) -> Estimate:
     """LM with `Robust.Create(mEstimator.Cauchy(k), Gaussian.Information(I))` on every edge."""
     config = config or CauchyLMConfig()
-    k = float(config.kernel_k)
-    kernel = RobustKernel(
-        gtsam.noiseModel.mEstimator.Cauchy.Create(k),
-        lambda d: cauchy_weight(d, k),
-        config.rejected_weight,
+    return _solve_with_kernel(
+        graph, config, initial, method, gtsam.noiseModel.mEstimator.Cauchy, cauchy_weight
     )
-    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)
 
 
 def solve_lm_dcs(
@@ -127,10 +137,6 @@ def solve_lm_dcs(
 ) -> Estimate:
     """LM with `Robust.Create(mEstimator.DCS(phi), Gaussian.Information(I))` on every edge."""
     config = config or DcsLMConfig()
-    phi = float(config.kernel_k)
-    kernel = RobustKernel(
-        gtsam.noiseModel.mEstimator.DCS.Create(phi),
-        lambda d: dcs_weight(d, phi),
-        config.rejected_weight,
+    return _solve_with_kernel(
+        graph, config, initial, method, gtsam.noiseModel.mEstimator.DCS, dcs_weight
     )
-    return solve_nonlinear(graph, config, initial, method=method, robust=kernel)

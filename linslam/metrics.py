@@ -136,7 +136,9 @@ def _check_shape(poses_est: FloatArray, graph: PoseGraph) -> FloatArray:
     return poses
 
 
-def _against(poses_est: FloatArray, poses_ref: FloatArray) -> dict[str, float]:
+def trajectory_metrics(poses_est: FloatArray, poses_ref: FloatArray) -> dict[str, float]:
+    """ATE (RMSE and max, m) and rotation RMSE (rad) after SE(2) alignment, and RPE over 1 and
+    10 steps (translation m, rotation rad) of `poses_est` against `poses_ref`."""
     err = trajectory_error(poses_est, poses_ref)
     rpe_1, rpe_1_rot = relative_pose_error(poses_est, poses_ref, 1)
     rpe_10, rpe_10_rot = relative_pose_error(poses_est, poses_ref, 10)
@@ -163,7 +165,7 @@ def accuracy_against_optimum(
         "f_star": optimum.f_star,
         "f_ratio": _ratio(f, optimum.f_star),
         "optimum_start": optimum.start,
-        **_against(poses, optimum.poses),
+        **trajectory_metrics(poses, optimum.poses),
         "flat_optimum": optimum.flat,
         "extent": optimum.extent,
     }
@@ -179,7 +181,7 @@ def accuracy_against_truth(poses_est: FloatArray, graph: PoseGraph) -> dict[str,
     f_truth = graph_cost(graph, graph.truth)
     sim = trajectory_error(poses, graph.truth, with_scale=True)
     return {
-        **_against(poses, graph.truth),
+        **trajectory_metrics(poses, graph.truth),
         "ate_rmse_sim2": sim.ate_rmse,
         "scale_error": abs(sim.scale - 1.0),
         "f": f,

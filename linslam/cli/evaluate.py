@@ -25,8 +25,8 @@ from linslam.graph import PoseGraph
 from linslam.metrics import (
     accuracy_against_optimum,
     accuracy_against_truth,
-    relative_pose_error,
     trajectory_error,
+    trajectory_metrics,
 )
 from linslam.types import FloatArray
 
@@ -75,18 +75,8 @@ def _lookup(known: np.ndarray, wanted: np.ndarray, source: str, of: str) -> np.n
 
 
 def _trajectory(poses: FloatArray, ref: FloatArray) -> dict[str, float]:
-    se2_err = trajectory_error(poses, ref, with_scale=False)
     sim2_err = trajectory_error(poses, ref, with_scale=True)
-    rpe_1, rpe_1_rot = relative_pose_error(poses, ref, 1)
-    rpe_10, rpe_10_rot = relative_pose_error(poses, ref, 10)
-    return {
-        "ate_rmse": se2_err.ate_rmse,
-        "ate_max": se2_err.ate_max,
-        "rot_rmse": se2_err.rot_rmse,
-        "rpe_1": rpe_1,
-        "rpe_1_rot": rpe_1_rot,
-        "rpe_10": rpe_10,
-        "rpe_10_rot": rpe_10_rot,
+    return trajectory_metrics(poses, ref) | {
         "ate_rmse_sim2": sim2_err.ate_rmse,
         "scale": sim2_err.scale,
         "scale_error": abs(sim2_err.scale - 1.0),

@@ -12,7 +12,7 @@ from typing import Literal
 
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
-ScaleTerms = Literal["J1+J2", "J1", "J2"]
+ScaleTerms = Literal["J1+J2", "J1", "J2", "none"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
@@ -47,7 +47,8 @@ class LinearConfig:
 
     scale_terms: ScaleTerms = "J1+J2"
     """Which terms of Procedure 7's J(rho) fix the map scale rho: J1 (virtual axes of length L),
-    J2 (edge lengths |t_ij|) or both (the paper)."""
+    J2 (edge lengths |t_ij|) or both (the paper); "none" keeps rho = 1, the anchor frame's
+    own scale (beyond the paper: the control against which J's scale recovery is measured)."""
 
     rotation: RotationMethod = "svd"
     """How each frame's rotation is recovered. "svd": Procedure 9, registration of the

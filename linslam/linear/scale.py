@@ -72,7 +72,8 @@ def scale_polynomial(
     axis_length: float,
     terms: ScaleTerms = "J1+J2",
 ) -> FloatArray:
-    """The quartic J(rho) for v(rho) = virtual0 + rho * virtual1, as [A, B, C, D, E]."""
+    """The quartic J(rho) for v(rho) = virtual0 + rho * virtual1, as [A, B, C, D, E]
+    (all zero for terms "none", which `choose_scale` answers with rho = 1)."""
     coeffs = np.zeros(5)
     a, b = node_positions(virtual0), node_positions(virtual1)
     if terms in ("J1+J2", "J1"):
@@ -83,8 +84,8 @@ def scale_polynomial(
         t2 = graph.measurement[:, 0] ** 2 + graph.measurement[:, 1] ** 2
         i, j = graph.i, graph.j
         coeffs += quartic_of_distances(a[i] - a[j], b[i] - b[j], t2)
-    if terms not in ("J1+J2", "J1", "J2"):
-        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1 or J2")
+    if terms not in ("J1+J2", "J1", "J2", "none"):
+        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1, J2 or none")
     return coeffs
 
 
@@ -109,6 +110,8 @@ def choose_scale(coefficients: FloatArray) -> ScaleChoice:
         pick = np.flatnonzero(minima)[np.argmin(J_at[minima])]
         rho = float(x[pick])
         message = "no minimum of J at rho > 0; took the lowest minimum"
+    elif not np.any(J):
+        rho, message = 1.0, "rho fixed at 1 (no scale terms)"
     else:
         rho, message = 1.0, "J(rho) has no minimum (degenerate polynomial); kept rho = 1"
     return ScaleChoice(rho, J, roots, is_real, J_at, d2_at, message)

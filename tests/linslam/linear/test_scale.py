@@ -99,3 +99,16 @@ def test_scale_is_one_on_noise_free_graphs():
     for terms in ("J1+J2", "J1", "J2"):
         est = solve_linear(g, LinearConfig(scale_terms=terms))
         assert est.diagnostics["rho"] == pytest.approx(1.0, abs=1e-10)
+
+
+def test_scale_terms_none_keeps_the_anchor_scale():
+    """rho = 1 exactly, and (homogeneous equations) J's virtual points are rho times these."""
+    from linslam.linear.backend import solve_linear
+
+    g = tree_with_chords(30, 25, np.random.default_rng(5), noise_rng=np.random.default_rng(6))
+    fixed = solve_linear(g, LinearConfig(scale_terms="none"))
+    fitted = solve_linear(g, LinearConfig())
+    assert fixed.diagnostics["rho"] == 1.0 and "fixed" in fixed.diagnostics["scale_message"]
+    rho = fitted.diagnostics["rho"]
+    assert rho != pytest.approx(1.0, abs=1e-6)
+    assert np.allclose(fitted.diagnostics["virtual_x"], rho * fixed.diagnostics["virtual_x"])

@@ -1,0 +1,56 @@
+"""One colour and one marker per method, fixed across every figure of every report.
+
+Methods are keyed by their base name (the label before any sweep suffix, e.g. `linear-L` for
+`linear-L/axis_length=30`, or the registered method name). Known back-ends have a fixed entry;
+any other name gets a colour and marker from a stable hash of the name, so a method keeps its
+style in every figure and every report.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Style:
+    """How one method is drawn."""
+
+    color: str
+    """Matplotlib colour."""
+    marker: str
+    """Matplotlib marker."""
+    linestyle: str = "-"
+    """Line style of its curves."""
+
+
+REGISTRY: dict[str, Style] = {
+    "linear-paper": Style("#d62728", "v"),
+    "linear-best": Style("#1f77b4", "o"),
+    "linear": Style("#ff7f0e", "^"),
+    "linear+lm": Style("#17becf", "P"),
+    "gtsam-lm": Style("#2ca02c", "s"),
+    "gtsam-gn": Style("#98df8a", "s", "--"),
+    "gtsam-dogleg": Style("#bcbd22", "D"),
+    "gtsam-gnc": Style("#9467bd", "X"),
+    "gtsam-lm-cauchy": Style("#8c564b", "<"),
+    "gtsam-lm-huber": Style("#c49c94", ">"),
+    "gtsam-lm-dcs": Style("#e377c2", "*"),
+    "lago": Style("#7f7f7f", "d"),
+    "lago+lm": Style("#c7c7c7", "d", "--"),
+    "fastsync": Style("#aec7e8", "h"),
+    "ekf": Style("#000000", "x"),
+    "truth": Style("#000000", "", "-"),
+}
+
+_PALETTE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",
+            "#31a354", "#756bb1", "#636363", "#9c9ede", "#cedb9c", "#e7ba52", "#e7969c")
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h", "*", "p")
+
+
+def method_style(base: str) -> Style:
+    """The style of a method base name (registered entry, else a stable hash of the name)."""
+    if base in REGISTRY:
+        return REGISTRY[base]
+    h = int(hashlib.sha256(base.encode()).hexdigest(), 16)
+    return Style(_PALETTE[h % len(_PALETTE)], _MARKERS[(h // 97) % len(_MARKERS)])

@@ -1,95 +1,115 @@
-"""Build a report folder from a results directory written by `linslam run`.
+"""`build_report(results, out)`: a report folder from one results folder (or a folder of them).
 
-Reads only `results.csv`. For every (graph, method) it gives the median ATE, rotation error,
-Sim(2) scale error, cost ratio f/f*, setup and solve time over seeds, the number of trials and
-of failures, and each method's median solve time as a ratio to the fastest method on that graph.
-Writes `summary.md`, `summary.csv`, `summary.tex`, and `ate.png`/`ate.pdf`, `time.png`/`time.pdf`.
+Writes `report.md` (the claims table first when any section judged claims, then one section
+per results folder, each with its tables and figures), `report.html` (the same, rendered),
+`tables/*.md|csv|tex` and `figures/*.png|pdf`. Rows are rebuilt from the trial files by the
+runner's `collect_results`; trials whose files are missing or damaged are listed, and a
+`results.csv` older than the trials is said to be stale (it is never what the report reads).
 """
 
 from __future__ import annotations
 
+import json
+import time
 from pathlib import Path
-
-import numpy as np
-import pandas as pd
 
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
-
-METRICS = ("ate_rmse", "rot_rmse", "scale_error", "cost_ratio", "setup_s", "solve_s")
-
-
-def load_results(results_dir: str | Path) -> pd.DataFrame:
-    path = Path(results_dir) / "results.csv"
-    if not path.exists():
-        raise InputError("no results.csv here (run `linslam run` first)", source=str(results_dir))
-    try:
-        return pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise InputError(f"unreadable results: {' '.join(str(err).split())}",
-                         source=str(path)) from None
+from reports.claims import Claim
+from reports.data import Results, load_results, safe_name
+from reports.html import markdown_to_html
+from reports.sections import Context, Section, build_section
+from reports.tables import Statistic
 
 
-def summarise(frame: pd.DataFrame) -> pd.DataFrame:
-    """Medians per (graph, method) over successful trials, with counts and time ratios."""
-    keys = ["graph", "method"]
-    failed = frame.assign(failed=frame["status"] == "failed")
-    table = failed.groupby(keys, sort=False).agg(
-        trials=("status", "size"), failed=("failed", "sum")
-    )
-    ok = frame[frame["status"] != "failed"]
-    table = table.join(ok.groupby(keys, sort=False)[list(METRICS)].median())
-    fastest = table.groupby(level="graph")["solve_s"].transform("min")
-    table["solve_vs_fastest"] = table["solve_s"] / fastest.replace(0, np.nan)
-    return table.reset_index()
+def results_folders(path: str | Path) -> list[Path]:
+    """`path` itself when it holds trials, else its sub-folders that do (sorted)."""
+    p = Path(path)
+    if (p / "trials").is_dir():
+        return [p]
+    if p.is_dir():
+        found = sorted(q for q in p.iterdir() if (q / "trials").is_dir())
+        if found:
+            return found
+    raise InputError("not a results folder (no trials/ in it or its sub-folders; run "
+                     "`linslam run` first)", source=str(path))
 
 
-def _figure(frame: pd.DataFrame, column: str, ylabel: str, out: Path, log: bool) -> list[Path]:
-    import matplotlib
+def provenance(results: Results) -> str:
+    """Where the numbers come from: config, variant, commit, environment, missing trials."""
+    from experiments.results import stale_results
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    rows = results.rows
+    lines = [f"Results folder `{results.folder}`: {len(rows)} trials"
+             + (f" ({int((rows['status'] == 'failed').sum())} failed)" if "status" in rows
+                else "") + "."]
+    spec = results.spec
+    if spec.get("source"):
+        lines.append(f"Config `{spec['source']}`, variant {spec.get('variant', 'full')}.")
+    env_path = results.folder / "env.json"
+    if env_path.exists():
+        try:
+            env = json.loads(env_path.read_text(encoding="utf-8"))
+        except ValueError:
+            env = {}
+        commit = env.get("git_commit") or env.get("commit")
+        bits = [f"commit {commit}" if commit else None,
+                f"Python {env.get('python')}" if env.get("python") else None,
+                f"CPU {env.get('cpu')}" if env.get("cpu") else None,
+                f"{env.get('cpu_count')} cores" if env.get("cpu_count") else None]
+        if any(bits):
+            lines.append("Environment: " + ", ".join(b for b in bits if b) + " (env.json).")
+    missing = rows.attrs.get("missing", [])
+    if missing:
+        lines.append(f"**{len(missing)} trials of the spec have no valid trial file** (not run "
+                     "yet, or damaged): run `linslam run` again to complete them.")
+    if stale_results(results.folder):
+        lines.append("Note: `results.csv` is missing or older than the trial files; this report "
+                     "was built from the trial files themselves.")
+    return " ".join(lines)
 
-    ok = frame[frame["status"] != "failed"]
-    graphs = list(dict.fromkeys(ok["graph"]))
-    methods = list(dict.fromkeys(ok["method"]))
-    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(methods) * len(graphs) ** 0.5), 4))
-    width = 0.8 / max(len(methods), 1)
-    for k, m in enumerate(methods):
-        vals = [ok[(ok.graph == g) & (ok.method == m)][column].median() for g in graphs]
-        ax.bar(np.arange(len(graphs)) + k * width, vals, width, label=m)
-    ax.set_xticks(np.arange(len(graphs)) + 0.4 - width / 2, graphs)
-    ax.set_ylabel(ylabel)
-    if log:
-        ax.set_yscale("log")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    paths = []
-    for ext in ("png", "pdf"):
-        p = out / f"{column}.{ext}"
-        with atomic_write(p, "wb") as fh:
-            fig.savefig(fh, format=ext, dpi=150)
-        paths.append(p)
-    plt.close(fig)
-    return paths
+
+def claims_table(claims: list[Claim]) -> str:
+    lines = ["| claim | hypothesis | verdict | evidence | figures |", "|---|---|---|---|---|"]
+    for c in claims:
+        figs = ", ".join(f"[{Path(f).stem}]({f})" for f in c.figures) or "—"
+        lines.append(f"| {c.key} | {c.hypothesis} | **{c.verdict}** | {c.evidence} | {figs} |")
+    rules = "\n".join(f"- **{c.key}**: {c.rule}" for c in claims)
+    return "\n".join(lines) + "\n\nRules (applied to the tables below):\n\n" + rules
 
 
-def build_report(results_dir: str | Path, report_dir: str | Path) -> list[Path]:
-    """Write the tables and figures; returns the paths written."""
-    frame = load_results(results_dir)
+def build_report(results_dir: str | Path, report_dir: str | Path,
+                 statistic: Statistic = "median") -> list[Path]:
+    """Write the report; returns the paths written (report.md first)."""
     out = Path(report_dir)
     out.mkdir(parents=True, exist_ok=True)
-    table = summarise(frame)
-    written = []
-    for name, text in (
-        ("summary.md", table.to_markdown(index=False, floatfmt=".4g")),
-        ("summary.csv", table.to_csv(index=False)),
-        ("summary.tex", table.to_latex(index=False, float_format="%.4g")),
-    ):
-        with atomic_write(out / name) as fh:
-            fh.write(text if text.endswith("\n") else text + "\n")
-        written.append(out / name)
-    written += _figure(frame, "ate_rmse", "ATE RMSE [m] (median over seeds)", out, log=True)
-    written += _figure(frame, "solve_s", "solve time [s] (median)", out, log=True)
+    sections: list[tuple[Results, Section]] = []
+    for folder in results_folders(results_dir):
+        results = load_results(folder)
+        prefix = safe_name(results.name or folder.name)
+        sections.append((results, build_section(Context(results, out, prefix, statistic))))
+    claims = [c for _, s in sections for c in s.claims]
+    title = sections[0][0].name if len(sections) == 1 else Path(results_dir).name
+    md = [f"# linslam report: {title}",
+          f"Built {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `linslam report`. "
+          "Tables give the median and inter-quartile range over trials unless a caption says "
+          "otherwise; figures' error bars are inter-quartile ranges."]
+    if claims:
+        md += ["## Claims", claims_table(claims)]
+    for results, sec in sections:
+        md.append(f"## {sec.title}")
+        if results.spec.get("description"):
+            md.append(str(results.spec["description"]))
+        md.append(provenance(results))
+        md += sec.blocks
+    text = "\n\n".join(md) + "\n"
+    report_md, report_html = out / "report.md", out / "report.html"
+    with atomic_write(report_md) as fh:
+        fh.write(text)
+    with atomic_write(report_html) as fh:
+        fh.write(markdown_to_html(text, f"linslam report: {title}"))
+    written = [report_md, report_html]
+    for sub in ("tables", "figures"):
+        if (out / sub).is_dir():
+            written += sorted((out / sub).iterdir())
     return written
-

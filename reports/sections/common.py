@@ -1,0 +1,202 @@
+"""What every report section is made of: a context, Markdown blocks, tables and figures.
+
+A section builder gets a `Context` (the results, the folder to write into, a name prefix so
+sections never overwrite each other's files) and returns a `Section`: a title, Markdown blocks
+in order, and any claims it judged. Tables and figures are written by the helpers here, which
+return the Markdown that embeds them (relative links, so the report folder can be moved).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from reports import figures
+from reports.claims import Claim
+from reports.data import Results, ok_rows, safe_name
+from reports.tables import Column, Statistic, Table, aggregate
+
+ATE = Column("ate_rmse", "ATE [m]")
+ROT = Column("rot_rmse", "rot. RMSE [rad]")
+F_RATIO = Column("f_ratio", "f/f* [-]")
+F_TRUTH = Column("f_ratio_truth", "f/f_truth [-]")
+TOTAL_MS = Column("total_s", "total [ms]", scale=1000.0)
+SOLVE_MS = Column("solve_s", "solve [ms]", scale=1000.0)
+SCALE = Column("scale_error", "scale error [-]")
+RSS = Column("peak_rss_mb", "peak RSS [MB]")
+PRECISION = Column("precision", "precision [-]", better="higher")
+RECALL = Column("recall", "recall [-]", better="higher")
+REJECTED = Column("n_rejected", "rejected [edges]", better="none")
+
+#: axis labels (with units) of the parameters a config may sweep
+PARAMETER_LABELS = {
+    "n": "poses n", "noise_t": "translation noise sigma [m]",
+    "noise_r": "rotation noise sigma [rad]", "outliers": "outlier ratio [-]",
+    "axis_length": "axis length L [m]", "eps_thres": "eps_thres [m]",
+    "delta_req": "delta_req [triangles]", "f_max": "f_max [draws]", "p_thres": "p_thres [-]",
+    "gps_every": "poses per GPS fix [-]", "gps_sigma": "GPS sigma [m]",
+    "outlier_iqr_k": "IQR fence k [-]", "outlier_sigma_thres1": "sigma_thres1 [-]",
+    "outlier_sigma_thres2": "sigma_thres2 [-]", "noise_spread": "noise spread s [-]",
+    "gps_bias_sigma": "GPS bias sigma [m]", "gps_tau": "GPS bias time constant [s]",
+}
+
+
+def parameter_label(column: str) -> str:
+    key = column.split(".", 1)[-1]
+    return PARAMETER_LABELS.get(key, key)
+
+
+@dataclass
+class Context:
+    """Where a section reads from and writes to."""
+
+    results: Results
+    """The results folder."""
+    out: Path
+    """The report folder."""
+    prefix: str
+    """File-name prefix of this section's tables and figures."""
+    statistic: Statistic = "median"
+    """Centre and spread of the tables."""
+
+    def name(self, stem: str) -> str:
+        return safe_name(f"{self.prefix}-{stem}")
+
+    @property
+    def figures(self) -> Path:
+        return self.out / "figures"
+
+    @property
+    def tables(self) -> Path:
+        return self.out / "tables"
+
+
+@dataclass
+class Section:
+    """A finished section."""
+
+    title: str
+    """Heading."""
+    blocks: list[str] = field(default_factory=list)
+    """Markdown blocks, in order."""
+    claims: list[Claim] = field(default_factory=list)
+    """Claims judged here (reproduce only)."""
+    figures: int = 0
+    """How many figures it drew."""
+    tables: int = 0
+    """How many tables it wrote."""
+
+
+def add_table(ctx: Context, sec: Section, table: Table) -> str:
+    """Write the table (md, csv, tex), append it to the section; returns its file stem."""
+    table.write(ctx.tables)
+    sec.tables += 1
+    sec.blocks.append(
+        f"{table.caption} ([CSV](tables/{table.name}.csv), [LaTeX](tables/{table.name}.tex))"
+        f"\n\n{table.markdown()}"
+    )
+    return f"tables/{table.name}.md"
+
+
+def add_figure(sec: Section, paths: Sequence[Path], caption: str) -> str:
+    """Embed a figure written by `reports.figures`; returns its relative PNG path."""
+    png = next(p for p in paths if p.suffix == ".png")
+    pdf = next((p for p in paths if p.suffix == ".pdf"), None)
+    rel = f"figures/{png.name}"
+    link = f" ([PDF](figures/{pdf.name}))" if pdf is not None else ""
+    sec.blocks.append(f"![{caption}]({rel})\n\n*Figure: {caption}*{link}")
+    sec.figures += 1
+    return rel
+
+
+def failures_block(rows: pd.DataFrame) -> str | None:
+    """A line listing failed trials per method (None when none failed)."""
+    if "status" not in rows:
+        return None
+    bad = rows[rows["status"] == "failed"]
+    if bad.empty:
+        return None
+    parts = []
+    for method, group in bad.groupby("method", sort=False):
+        err = str(group["error"].dropna().iloc[0]) if group["error"].notna().any() else ""
+        parts.append(f"{method} ({len(group)}: {err[:120]})")
+    return "Failed trials (not in the statistics): " + "; ".join(parts) + "."
+
+
+def main_table(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str, caption: str,
+               keys: Sequence[str] = ("graph", "method"),
+               columns: Sequence[Column] | None = None) -> str:
+    """The usual accuracy and time table; columns without data are left out."""
+    cols = [c for c in (columns or (ATE, F_RATIO, F_TRUTH, TOTAL_MS))
+            if c.key in rows and pd.to_numeric(rows[c.key], errors="coerce").notna().any()]
+    table = aggregate(rows, list(keys), cols, ctx.name(stem), caption, ctx.statistic,
+                      bold_within=[k for k in keys if k != "method"][:1])
+    return add_table(ctx, sec, table)
+
+
+def accuracy_metric(rows: pd.DataFrame) -> Column:
+    """ATE when there is any, else f/f*."""
+    ate = pd.to_numeric(rows.get("ate_rmse"), errors="coerce")
+    return ATE if ate is not None and ate.notna().any() else F_RATIO
+
+
+def parameter_figures(ctx: Context, sec: Section, rows: pd.DataFrame, swept: Sequence[str],
+                      metric: Column, stem: str) -> None:
+    """Metric against each swept parameter, one figure per graph base; error bars IQR."""
+    ok = ok_rows(rows)
+    for col in swept:
+        numeric = pd.to_numeric(ok[col], errors="coerce")
+        if numeric.isna().all():
+            continue
+        data = ok.assign(**{col: numeric})
+        series = "method_base" if col.startswith("set.") else "method"
+        for gbase, g in data.groupby("graph_base", sort=False):
+            if g[col].nunique() < 2:
+                continue
+            positive = bool((g[col] > 0).all())
+            spread = float(g[col].max() / max(g[col][g[col] > 0].min(), 1e-300)) if positive else 1
+            key = col.split(".", 1)[1]
+            paths = figures.metric_vs_parameter(
+                g, col, metric.key, series, parameter_label(col), metric.title,
+                ctx.figures, ctx.name(f"{stem}-{gbase}-{key}"), title=f"{gbase}",
+                logx=positive and spread >= 30, logy=metric.key in ("ate_rmse", "f_ratio"))
+            add_figure(sec, paths, f"{metric.title} against {parameter_label(col)} on {gbase} "
+                       f"(median and inter-quartile range over seeds)")
+
+
+def trajectory_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,
+                      methods: Sequence[str] | None = None, max_methods: int = 6) -> None:
+    """Truth and each method's aligned estimate on the first graph and seed that has both."""
+    from linslam.metrics import align
+    from reports.data import estimate_graph, reference_poses
+
+    ok = ok_rows(rows)
+    if ok.empty or "trial_id" not in ok:
+        return
+    for (graph, seed), g in ok.groupby(["graph", "seed"], sort=False):
+        truth = reference_poses(ctx.results, g.iloc[0])
+        if truth is None:
+            continue
+        estimates: dict[str, tuple[str, np.ndarray]] = {}
+        for _, r in g.iterrows():
+            if methods is not None and r["method"] not in methods:
+                continue
+            est = estimate_graph(ctx.results, r)
+            if est is None or est.initial is None or len(est.initial) != len(truth):
+                continue
+            estimates[str(r["method"])] = (str(r["method_base"]),
+                                          align(est.initial, truth).apply(est.initial))
+            if len(estimates) >= max_methods:
+                break
+        if not estimates:
+            continue
+        paths = figures.trajectories(truth, estimates, ctx.figures, ctx.name(f"{stem}-traj"),
+                                     title=f"{graph}, seed {seed}")
+        what = "truth" if pd.notna(g.iloc[0].get("truth_file")) else "best-known optimum"
+        add_figure(sec, paths, f"Trajectories on {graph} (seed {seed}): the {what} (grey, "
+                   "labelled truth) and each method's estimate after SE(2) alignment to it")
+        return

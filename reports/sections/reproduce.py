@@ -1,0 +1,177 @@
+"""The `reproduce` section: one subsection per claim C1-C5, each with its table, figure and
+verdict (rules in `reports.claims`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from reports import figures
+from reports.claims import JUDGES, slopes
+from reports.data import estimate_graph, ok_rows, reference_poses
+from reports.sections.common import (
+    ATE,
+    F_TRUTH,
+    PRECISION,
+    RECALL,
+    ROT,
+    RSS,
+    SCALE,
+    TOTAL_MS,
+    Context,
+    Section,
+    add_figure,
+    failures_block,
+    main_table,
+    trajectory_figure,
+)
+
+
+def build(ctx: Context) -> Section:
+    rows = ctx.results.rows
+    sec = Section("Reproducing the paper's claims")
+    builders = {"c1": _c1, "c2": _c2, "c3": _c3, "c4": _c4, "c5": _c5}
+    for part, prows in rows.groupby("part", sort=False):
+        part = str(part)
+        sub = Section(f"{part.upper()}")
+        desc = ctx.results.part_description(part)
+        if desc:
+            sub.blocks.append(desc)
+        first_figure = len(sub.blocks)
+        build_part = builders.get(part)
+        if build_part is not None:
+            build_part(ctx, sub, prows)
+        else:
+            main_table(ctx, sub, prows, part, f"Part {part}.")
+        fails = failures_block(prows)
+        if fails:
+            sub.blocks.append(fails)
+        judge = JUDGES.get(part)
+        if judge is not None:
+            claim = judge(prows)
+            figs = [b.split("](", 1)[1].split(")", 1)[0] for b in sub.blocks[first_figure:]
+                    if b.startswith("![")]
+            claim = type(claim)(claim.key, claim.hypothesis, claim.rule, claim.verdict,
+                                claim.evidence, figs)
+            sub.blocks.insert(0, f"**Hypothesis.** {claim.hypothesis}\n\n**Rule.** {claim.rule}"
+                              f"\n\n**Verdict: {claim.verdict}.** {claim.evidence}")
+            sec.claims.append(claim)
+        sec.blocks.append(f"### {sub.title}\n\n" + "\n\n".join(sub.blocks))
+        sec.figures += sub.figures
+        sec.tables += sub.tables
+    return sec
+
+
+def _c1(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    main_table(ctx, sec, rows, "c1", "C1: accuracy against the truth and time (setup + solve; "
+               "timed trials run alone, BLAS on one thread).",
+               columns=(ATE, ROT, F_TRUTH, TOTAL_MS))
+    ok = ok_rows(rows)
+    graphs = list(dict.fromkeys(ok["graph"]))
+    methods = list(dict.fromkeys(ok["method"]))
+    for col, label, stem in (("total_s", "total time [s] (median)", "c1-time"),
+                             ("ate_rmse", "ATE against truth [m] (median)", "c1-ate")):
+        table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
+        paths = figures.grouped_bars(table, graphs, methods, label, ctx.figures, ctx.name(stem),
+                                     title="C1")
+        add_figure(sec, paths, f"C1: {label} per graph and method")
+    trajectory_figure(ctx, sec, rows, "c1")
+
+
+def _c2(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    main_table(ctx, sec, rows, "c2", "C2: time and peak memory against poses.",
+               keys=("poses", "method"), columns=(TOTAL_MS, RSS, ATE))
+    ok = ok_rows(rows)
+    paths, _ = figures.time_vs_poses(ok, "total_s", "total time [s]", ctx.figures,
+                                     ctx.name("c2-time"), title="C2: time against poses")
+    add_figure(sec, paths, "C2: median total time against poses (log-log), least-squares "
+               "slope per method in the legend")
+    if "peak_rss_mb" in ok and pd.to_numeric(ok["peak_rss_mb"], errors="coerce").notna().any():
+        paths, _ = figures.time_vs_poses(ok, "peak_rss_mb", "peak RSS [MB]", ctx.figures,
+                                         ctx.name("c2-memory"), title="C2: memory against poses")
+        add_figure(sec, paths, "C2: median peak resident memory of the trial's process against "
+                   "poses (log-log), slope per method")
+    s = slopes(ok, "total_s")
+    sec.blocks.append("Time slopes: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()
+                                                   if np.isfinite(v)) + ".")
+
+
+def _c3(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    main_table(ctx, sec, rows, "c3", "C3: ATE against the truth with and without GPS.",
+               columns=(ATE, ROT, TOTAL_MS))
+    ok = ok_rows(rows)
+    if "poses" in ok and ok["poses"].nunique() > 1:
+        paths = figures.metric_vs_parameter(ok, "poses", "ate_rmse", "method", "poses n",
+                                            "ATE [m]", ctx.figures, ctx.name("c3-ate"),
+                                            title="C3", logx=True, logy=True)
+        add_figure(sec, paths, "C3: ATE against map size, median and IQR over seeds")
+    trajectory_figure(ctx, sec, rows, "c3")
+
+
+def _c4(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    main_table(ctx, sec, rows, "c4", "C4: ATE and rejections with and without outlier removal.",
+               columns=(ATE, PRECISION, RECALL, TOTAL_MS))
+    ok = ok_rows(rows)
+    if "graph.outliers" in ok:
+        data = ok.assign(ratio=pd.to_numeric(ok["graph.outliers"], errors="coerce"))
+        paths = figures.metric_vs_parameter(data, "ratio", "ate_rmse", "method",
+                                            "outlier ratio [-]", "ATE [m]", ctx.figures,
+                                            ctx.name("c4-ate"), title="C4", logy=True)
+        add_figure(sec, paths, "C4: ATE against the outlier ratio, median and IQR over seeds")
+    if {"precision", "recall"} <= set(ok.columns) and ok["recall"].notna().any():
+        paths = figures.precision_recall(ok, ctx.figures, ctx.name("c4-pr"), title="C4")
+        add_figure(sec, paths, "C4: precision and recall of each trial's rejected edges")
+
+
+def _c5(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    main_table(ctx, sec, rows, "c5", "C5: Sim(2) scale error |s - 1| of the estimate.",
+               columns=(SCALE, ATE))
+    curves = scale_by_distance(ctx, rows)
+    if curves:
+        paths = figures.binned_curves(curves, "graph distance from the anchor [edges]",
+                                      "median |d_est / d_truth - 1| [-]", ctx.figures,
+                                      ctx.name("c5-scale-distance"), title="C5", logy=True)
+        add_figure(sec, paths, "C5: scale error against graph distance (hops) from the anchor: "
+                   "per pose |(distance to the anchor in the estimate) / (in the truth) - 1|, "
+                   "median per distance bin over all graphs and seeds")
+
+
+def scale_by_distance(ctx: Context, rows: pd.DataFrame,
+                      bins: int = 12) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+    """Per method: bin centres (hops from the anchor) and the median local scale error."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import shortest_path
+
+    per_method: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    base_of: dict[str, str] = {}
+    for _, r in ok_rows(rows).iterrows():
+        est = estimate_graph(ctx.results, r)
+        truth = reference_poses(ctx.results, r)
+        if est is None or est.initial is None or truth is None or len(truth) != est.n_poses:
+            continue
+        a = est.anchor
+        adj = sp.coo_matrix((np.ones(est.n_edges), (est.i, est.j)), shape=(est.n_poses,) * 2)
+        hops = shortest_path(adj, directed=False, unweighted=True, indices=a)
+        d_est = np.hypot(*(est.initial[:, :2] - est.initial[a, :2]).T)
+        d_true = np.hypot(*(truth[:, :2] - truth[a, :2]).T)
+        keep = (d_true > 1.0) & np.isfinite(hops)
+        per_method.setdefault(str(r["method"]), []).append(
+            (hops[keep], np.abs(d_est[keep] / d_true[keep] - 1.0)))
+        base_of[str(r["method"])] = str(r["method_base"])
+    curves = {}
+    for method, parts in per_method.items():
+        h = np.concatenate([p[0] for p in parts])
+        e = np.concatenate([p[1] for p in parts])
+        if len(h) < bins:
+            continue
+        edges = np.unique(np.quantile(h, np.linspace(0, 1, bins + 1)))
+        idx = np.clip(np.searchsorted(edges, h, side="right") - 1, 0, len(edges) - 2)
+        centres, med = [], []
+        for k in range(len(edges) - 1):
+            sel = idx == k
+            if sel.any():
+                centres.append(float(np.median(h[sel])))
+                med.append(float(np.median(e[sel])))
+        curves[method] = (base_of[method], np.array(centres), np.array(med))
+    return curves
+

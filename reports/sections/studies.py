@@ -1,0 +1,210 @@
+"""Sections for the sweeps: noise, outliers, scaling, initialization, real, the ablations, and
+a generic one for any other config (a table per part, the metric against each swept
+parameter)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from reports import figures
+from reports.data import ok_rows, swept_columns
+from reports.sections.common import (
+    ATE,
+    F_RATIO,
+    PRECISION,
+    RECALL,
+    REJECTED,
+    ROT,
+    RSS,
+    SOLVE_MS,
+    TOTAL_MS,
+    Context,
+    Section,
+    accuracy_metric,
+    add_figure,
+    add_table,
+    failures_block,
+    main_table,
+    parameter_figures,
+    trajectory_figure,
+)
+from reports.tables import Column, aggregate
+
+TITLES = {
+    "ablate-thresholds": "Ablation: thresholds",
+    "ablate-gps-triangles": "Ablation: GPS triangles",
+    "noise": "Accuracy against noise",
+    "outliers": "Outliers: policies, robust methods and outlier removal",
+    "scaling": "Scaling: time and memory against poses",
+    "initialization": "Initialization of Levenberg-Marquardt (beyond the paper)",
+    "real": "Real data sets against their best-known optimum",
+}
+
+
+def _parts(ctx: Context, sec: Section, per_part) -> Section:  # type: ignore[no-untyped-def]
+    rows = ctx.results.rows
+    many = rows["part"].nunique() > 1
+    for part, prows in rows.groupby("part", sort=False):
+        blocks_before = len(sec.blocks)
+        desc = ctx.results.part_description(str(part))
+        if many:
+            sec.blocks.append(f"### Part {part}" + (f"\n\n{desc}" if desc else ""))
+        elif desc:
+            sec.blocks.append(desc)
+        per_part(ctx.__class__(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic),
+                 sec, prows)
+        fails = failures_block(prows)
+        if fails:
+            sec.blocks.append(fails)
+        if len(sec.blocks) == blocks_before:
+            sec.blocks.append(f"(part {part}: no rows)")
+    return sec
+
+
+def generic(ctx: Context, title: str | None = None) -> Section:
+    """A table per part and the metric against every swept parameter."""
+    sec = Section(title or TITLES.get(ctx.results.section, f"Experiment {ctx.results.name}"))
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        main_table(c, s, rows, "table", "Accuracy and time per graph and method.",
+                   columns=(ATE, ROT, F_RATIO, TOTAL_MS, REJECTED, PRECISION, RECALL))
+        metric = accuracy_metric(rows)
+        parameter_figures(c, s, rows, swept_columns(ok_rows(rows)), metric, "param")
+
+    return _parts(ctx, sec, per_part)
+
+
+def gps_triangles(ctx: Context) -> Section:
+    """As `generic`, plus the ATE against delta_req figure the issue names."""
+    sec = generic(ctx, TITLES["ablate-gps-triangles"])
+    if "set.delta_req" not in ctx.results.rows:
+        sec.blocks.append("(no delta_req sweep in these results)")
+    return sec
+
+
+def noise(ctx: Context) -> Section:
+    sec = Section(TITLES["noise"])
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        main_table(c, s, rows, "table", "ATE against the truth per noise level and method.",
+                   columns=(ATE, ROT, TOTAL_MS))
+        parameter_figures(c, s, rows, swept_columns(ok_rows(rows)), ATE, "ate")
+        trajectory_figure(c, s, rows, "noise")
+
+    return _parts(ctx, sec, per_part)
+
+
+def outliers(ctx: Context) -> Section:
+    sec = Section(TITLES["outliers"])
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        ok = ok_rows(rows)
+        keys = [k for k in ("graph.outlier_policy", "graph.outliers") if k in ok]
+        main_table(c, s, rows, "table", "ATE and rejections per policy, ratio and method.",
+                   keys=(*keys, "method"),
+                   columns=(ATE, REJECTED, PRECISION, RECALL, TOTAL_MS))
+        if "graph.outliers" in ok:
+            data = ok.assign(ratio=pd.to_numeric(ok["graph.outliers"], errors="coerce"))
+            pol_col = "graph.outlier_policy" if "graph.outlier_policy" in ok else None
+            groups = data.groupby(pol_col, sort=False) if pol_col else [("all", data)]
+            for policy, g in groups:
+                paths = figures.metric_vs_parameter(
+                    g, "ratio", "ate_rmse", "method", "outlier ratio [-]", "ATE [m]",
+                    c.figures, c.name(f"ate-{policy}"), title=f"policy {policy}", logy=True)
+                add_figure(s, paths, f"ATE against the outlier ratio, policy {policy} "
+                           "(median and IQR over seeds)")
+        if {"precision", "recall"} <= set(ok.columns) and ok["recall"].notna().any():
+            paths = figures.precision_recall(ok, c.figures, c.name("pr"))
+            add_figure(s, paths, "Precision and recall of each trial's rejected edges against "
+                       "the injected-outlier labels, per method")
+
+    return _parts(ctx, sec, per_part)
+
+
+def scaling(ctx: Context) -> Section:
+    sec = Section(TITLES["scaling"])
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        ok = ok_rows(rows)
+        main_table(c, s, rows, "table", "Time and peak memory against poses.",
+                   keys=("poses", "method"), columns=(TOTAL_MS, SOLVE_MS, RSS, ATE))
+        paths, sl = figures.time_vs_poses(ok, "total_s", "total time [s]", c.figures,
+                                          c.name("time"), title="time against poses")
+        add_figure(s, paths, "Median total time against poses (log-log); least-squares slope "
+                   "of log time on log poses per method in the legend")
+        if "peak_rss_mb" in ok and pd.to_numeric(ok["peak_rss_mb"], errors="coerce").notna().any():
+            paths, ml = figures.time_vs_poses(ok, "peak_rss_mb", "peak RSS [MB]", c.figures,
+                                              c.name("memory"), title="memory against poses")
+            add_figure(s, paths, "Median peak resident memory against poses (log-log), slopes")
+        else:
+            ml = {}
+        lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]
+        for m in sl:
+            largest = ok[ok["method"] == m]["poses"].max()
+            lines.append(f"| {m} | {sl[m]:.2f} | {ml.get(m, float('nan')):.2f} | {largest} |")
+        s.blocks.append("Fitted log-log slopes (over the per-size medians):\n\n" + "\n".join(lines))
+
+    return _parts(ctx, sec, per_part)
+
+
+#: f/f* at most this counts as reaching the best-known minimum
+REACHED_TOL = 1e-6
+
+
+def initialization(ctx: Context) -> Section:
+    sec = Section(TITLES["initialization"])
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        ok = ok_rows(rows).copy()
+        noise_col = next((k for k in ("graph.noise_r", "graph.noise_t") if k in ok), None)
+        ok["reached"] = pd.to_numeric(ok["f_ratio"], errors="coerce") <= 1 + REACHED_TOL
+        keys = ([noise_col] if noise_col else []) + ["method"]
+        table = aggregate(
+            ok.assign(reached=ok["reached"].astype(float)), keys,
+            (Column("reached", "reached f* [share]", better="higher"), F_RATIO, ATE, TOTAL_MS),
+            c.name("table"),
+            f"LM from each start: share of trials whose final cost is within {REACHED_TOL:g} "
+            "(relative) of the best-known minimum f*, f/f*, ATE against the truth, and total "
+            "time including the initializer.", "mean", bold_within=keys[:-1])
+        add_table(c, s, table)
+        if noise_col:
+            data = ok.assign(reached=ok["reached"].astype(float),
+                             x=pd.to_numeric(ok[noise_col], errors="coerce"))
+            fig = figures.metric_vs_parameter(data, "x", "reached", "method",
+                                              "rotation noise sigma [rad]" if "noise_r" in
+                                              noise_col else "translation noise sigma [m]",
+                                              "reached f* [share of seeds]", c.figures,
+                                              c.name("reached"), title="LM from each start")
+            add_figure(s, fig, "Share of seeds where LM reaches the best-known minimum, per "
+                       "start, against noise (bars: IQR over seeds of the 0/1 outcome)")
+            fig = figures.metric_vs_parameter(data, "x", "total_s", "method", "noise",
+                                              "total time [s]", c.figures, c.name("time"),
+                                              title="time", logy=True)
+            add_figure(s, fig, "Total time (initializer + LM) against noise, per start")
+
+    return _parts(ctx, sec, per_part)
+
+
+def real(ctx: Context) -> Section:
+    sec = Section(TITLES["real"])
+
+    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
+        ok = ok_rows(rows)
+        data = rows.copy()
+        if "flat_optimum" in data:
+            flat = data["flat_optimum"].astype(str).str.lower() == "true"
+            data["graph"] = np.where(flat, data["graph"].astype(str) + " (flat optimum)",
+                                     data["graph"].astype(str))
+        main_table(c, s, data, "table", "f/f* against the best-known optimum, ATE against it, "
+                   "time.", columns=(F_RATIO, ATE, ROT, TOTAL_MS))
+        graphs = list(dict.fromkeys(ok["graph"]))
+        methods = list(dict.fromkeys(ok["method"]))
+        for col, label, stem in (("f_ratio", "f/f* [-] (median)", "fratio"),
+                                 ("total_s", "total time [s] (median)", "time")):
+            table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
+            paths = figures.grouped_bars(table, graphs, methods, label, c.figures, c.name(stem))
+            add_figure(s, paths, f"{label} per real graph and method")
+        trajectory_figure(c, s, rows, "real")
+
+    return _parts(ctx, sec, per_part)

@@ -1,4 +1,6 @@
-"""`linslam report RESULTS_DIR -o REPORT_DIR`: tables and figures from results files."""
+"""`linslam report RESULTS_DIR -o REPORT_DIR`: report.md and report.html with tables
+(Markdown, CSV, LaTeX) and figures (PNG, PDF) from a results folder written by `linslam run`,
+or from a folder of such folders (one section each)."""
 
 from __future__ import annotations
 
@@ -6,15 +8,21 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="tables (Markdown, CSV, LaTeX) and figures from results")
-    p.add_argument("results", help="results directory written by `linslam run`")
-    p.add_argument("-o", "--output", required=True, help="report directory")
+    p = sub.add_parser("report", help="report.md/.html, tables and figures from results")
+    p.add_argument("results", help="results folder of `linslam run` (or a folder of them)")
+    p.add_argument("-o", "--output", required=True, help="report folder")
+    p.add_argument("--statistic", choices=("median", "mean"), default="median",
+                   help="table cells: median and IQR (default) or mean and standard deviation")
+    p.add_argument("--list", action="store_true", help="print every file written, not only "
+                                                       "the path of report.md")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from reports.build import build_report
 
-    for path in build_report(args.results, args.output):
+    written = build_report(args.results, args.output, statistic=args.statistic)
+    for path in written[1:] if args.list else []:
         print(path)
+    print(written[0])
     return 0

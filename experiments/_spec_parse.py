@@ -24,7 +24,7 @@ from linslam.errors import InputError
 _COMMON_KEYS = {"description", "seeds", "timing", "optimum", "quick", "graphs", "methods"}
 TOP_KEYS = frozenset(_COMMON_KEYS | {"name", "section", "parts"})
 PART_KEYS = frozenset(_COMMON_KEYS | {"name"})
-QUICK_KEYS = frozenset({"seeds", "graph_options", "methods", "graphs", "sweep"})
+QUICK_KEYS = frozenset({"seeds", "graph_options", "methods", "graphs", "sweep", "timing"})
 GRAPH_KEYS = frozenset({"label", "kind", "file", "optimum", "optional", "sweep"})
 FILE_GRAPH_KEYS = frozenset({"label", "file", "optimum", "optional"})
 METHOD_KEYS = frozenset({"name", "label", "set", "sweep"})
@@ -275,6 +275,8 @@ def _check_quick(table: Any, ctx: _Ctx, where: str, top: bool) -> dict[str, Any]
         ctx.table(quick["graph_options"], f"{where}.graph_options")
     if "sweep" in quick:
         ctx.sweep(quick["sweep"], f"{where}.sweep")
+    if "timing" in quick:
+        ctx.flag(quick["timing"], f"{where}.timing")
     return quick
 
 
@@ -296,6 +298,8 @@ def _parse_part(data: dict[str, Any], top: dict[str, Any], quick: dict[str, Any]
     if quick is not None and "seeds" in quick:
         seeds = tuple(quick["seeds"])
     timing = ctx.flag(merged.get("timing", False), f"{where}.timing".lstrip("."))
+    if quick is not None and "timing" in quick:  # a quick variant may run in-process
+        timing = bool(quick["timing"])
     optimum = ctx.flag(merged["optimum"], f"{where}.optimum".lstrip(".")) \
         if "optimum" in merged else None
     return PartSpec(

@@ -15,6 +15,7 @@ methods = ["linear-best"]         # keep only these method labels (base or full 
 graphs = ["manhattan"]            # keep only these graph labels (base or full label)
 sweep = { noise_t = [0.05] }      # replaces these sweep lists wherever they are swept
 parts = ["c1"]                    # (top level only) keep only these parts
+timing = false                    # override timing (quick runs may skip the fresh processes)
 
 [[graphs]]                        # generated: a generator kind and its options
 label = "manhattan"               # default: the kind

@@ -29,8 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the main job: the quick reproduce experiment and its report")
     p.add_argument("-o", "--output", default=DEFAULT_OUTPUT,
                    help=f"folder for results/ and report/ (default ./{DEFAULT_OUTPUT})")
-    p.add_argument("--jobs", type=int, default=2, help="parallel trials (default 2; timed "
-                                                       "trials always run alone)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="parallel trials (default 1: the quick variant's trials run in-process "
+                        "one after the other, so no timing is distorted by another trial)")
     p.add_argument("--full", action="store_true",
                    help="the full reproduce config instead of its quick variant (long)")
     p.set_defaults(func=run)

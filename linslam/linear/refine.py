@@ -15,13 +15,20 @@ with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(
 (the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective
 decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
-assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scattered into the
-graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
-already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
-pattern is reused across calls (`solve_edge_system`).
+assemble their normal matrices from per-edge blocks (`edge_normal_blocks`). Without GPS rows
+they are scattered into the graph's cached `structure.BlockPattern`: the anchor's block is never
+formed, the unknowns are already in the graph's fill-reducing node order, and CHOLMOD's symbolic
+analysis of the pattern is reused across calls (`solve_edge_system`).
+
+Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
+added to the normal equations and, for the Gauss-Newton step, to the objective; with an
+absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothing held fixed).
+With rows the system is assembled with one vectorised COO construction (`assemble_normal`).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,6 +39,9 @@ from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
 from linslam.linear.structure import Ordering, block_pattern
 from linslam.types import ComplexArray, FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from linslam.linear.gps import PositionRows
 
 
 def rotation_matrices(theta: FloatArray) -> FloatArray:
@@ -112,12 +122,13 @@ def solve_edge_system(
 
 
 def solve_fixed(
-    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int, solver: Solver, what: str
+    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int | None, solver: Solver, what: str
 ) -> FloatArray:
-    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero."""
+    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero (None: none)."""
     size = H.shape[0]
     keep = np.ones(size, dtype=bool)
-    keep[k * fixed : k * fixed + k] = False
+    if fixed is not None:
+        keep[k * fixed : k * fixed + k] = False
     H_free = H[keep][:, keep]
     x = np.zeros(size)
     x[keep] = -factorize(H_free, solver, what).solve(g[keep])
@@ -127,12 +138,14 @@ def solve_fixed(
 def refine_positions_linear(
     graph: PoseGraph,
     theta: FloatArray,
-    anchor: int,
+    anchor: int | None,
     anchor_position: complex,
     solver: Solver = "auto",
     ordering: Ordering = "amd",
+    extra: PositionRows | None = None,
 ) -> ComplexArray:
-    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed."""
+    """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
+    `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
     n = graph.n_poses
     z = graph.measurement
     info = graph.information
@@ -144,9 +157,16 @@ def refine_positions_linear(
     # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
-    step = solve_edge_system(
-        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement"
-    )
+    if extra is None and anchor is not None:
+        step = solve_edge_system(
+            graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement"
+        )
+    else:
+        H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
+        if extra is not None:
+            dH, dg = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
+            H, g = H + dH, g + dg
+        step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
     return anchor_position + step[0::2] + 1j * step[1::2]
 
 
@@ -170,29 +190,37 @@ def right_jacobian(xi: FloatArray) -> FloatArray:
 def gauss_newton_delta(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
     ordering: Ordering = "amd",
+    extra: PositionRows | None = None,
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
     T_ij = se2.between(poses[graph.i], poses[graph.j])
     Jinv = np.asarray(np.linalg.inv(right_jacobian(e)), dtype=np.float64)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
-    step = solve_edge_system(
-        graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
-        ordering, "Gauss-Newton step",
-    )
-    return step.reshape(-1, 3)
+    if extra is None and anchor is not None:
+        step = solve_edge_system(
+            graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
+            ordering, "Gauss-Newton step",
+        )
+        return step.reshape(-1, 3)
+    H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
+    if extra is not None:
+        dH, dg = extra.pose_normal(poses)
+        H, g = H + dH, g + dg
+    return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
 
 
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
-    anchor: int,
+    anchor: int | None,
     solver: Solver = "auto",
     halvings: int = 10,
     ordering: Ordering = "amd",
+    extra: PositionRows | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
@@ -200,12 +228,17 @@ def gauss_newton_step(
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
     poses are returned unchanged with step length 0.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver, ordering)
-    before = graph_cost(graph, poses)
+    delta = gauss_newton_delta(graph, poses, anchor, solver, ordering, extra)
+
+    def cost(T: FloatArray) -> float:
+        c = graph_cost(graph, T)
+        return c if extra is None else c + extra.cost(T[:, 0] + 1j * T[:, 1])
+
+    before = cost(poses)
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))
-        after = graph_cost(graph, new)
+        after = cost(new)
         if after < before:
             return new, before, after, alpha
         alpha *= 0.5

@@ -70,6 +70,7 @@ from linslam.linear.sparse_solve import (
 )
 from linslam.linear.structure import BlockPattern, Ordering, block_pattern
 from linslam.methods import register
+from linslam.outliers import solve_with_removal
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -271,9 +272,12 @@ def solve_linear(
 ) -> Estimate:
     """Run the linear back-end on `graph`; `extra` adds equations (GPS) on the same unknowns.
 
-    `method` is the name recorded in the `Estimate`.
+    `method` is the name recorded in the `Estimate`. With `config.outlier_removal` the edges
+    `linslam.outliers` rejects are removed first (`diagnostics["rejected_edges"]`).
     """
-    return finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+    return solve_with_removal(
+        graph, config, lambda g: finish_linear(g, config, solve_virtual(g, config, extra), method)
+    )
 
 
 def finish_linear(

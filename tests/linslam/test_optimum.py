@@ -223,3 +223,53 @@ def test_optimum_record_fields():
     fields = set(BestKnownOptimum.__dataclass_fields__)
     assert {"poses", "f_star", "start", "start_costs", "start_ate", "flat", "extent",
             "graph_hash", "gtsam_version"} <= fields
+
+
+def test_unwritable_cache_folder_only_costs_the_caching(small_graph, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.warns(UserWarning, match="could not cache"):
+        opt = best_known_optimum(small_graph, CHEAP, cache_dir=blocker / "optima")
+    assert opt.start in opt.start_costs and not opt.from_cache
+
+
+def test_intels_best_known_optimum_is_its_known_optimum(shared_data):
+    """DESIGN.md: GTSAM's optimum of intel.g2o is 22.502, and every start reaches it."""
+    from datasets.registry import load
+
+    intel = load("intel", shared_data)
+    opt = best_known_optimum(intel, cache_dir=False)
+    assert opt.f_star == pytest.approx(22.502, abs=1e-3)
+    assert not opt.start_errors and not opt.flat
+    assert opt.start == "spanning-tree"  # ties within round-off go to the first start
+    for name, cost in opt.start_costs.items():
+        assert cost == pytest.approx(opt.f_star, rel=1e-9), name
+        assert opt.start_ate[name] < 1e-5, name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "f_star"), [("manhattan", 1774.5), ("city10000", 255.99)])
+def test_real_graphs_best_known_optimum(shared_data, name, f_star):
+    from datasets.registry import load
+
+    opt = best_known_optimum(load(name, shared_data), cache_dir=False)
+    assert opt.f_star == pytest.approx(f_star, abs=0.05)
+    assert not opt.start_errors and not opt.flat
+
+
+@pytest.mark.parametrize("name", ["spanning-tree", "odometry", "bfs-tree"])
+def test_constructed_starts_recover_noise_free_poses_exactly(name):
+    g = generate("intel", n=120, seed=4)
+    exact = g.replace(measurement=se2.between(g.truth[g.i], g.truth[g.j]))
+    poses = optimum_mod.start_poses(exact, name)
+    # composing exact measurements along any tree gives the truth up to a rigid motion
+    moved = se2.compose(se2.between(poses[0], exact.truth[0]), poses)
+    np.testing.assert_allclose(moved[:, :2], exact.truth[:, :2], atol=1e-9)
+    np.testing.assert_allclose(se2.wrap_angle(moved[:, 2] - exact.truth[:, 2]), 0.0, atol=1e-9)
+
+
+def test_bfs_tree_start_escapes_the_spanning_tree_trap(trap_optimum):
+    # measured: on this graph the breadth-first tree's start reaches the best minimum
+    opt = trap_optimum
+    assert opt.start_costs["bfs-tree"] == pytest.approx(opt.f_star, rel=1e-9)
+    assert opt.start == "bfs-tree"  # the first start (in config order) to reach it

@@ -60,7 +60,9 @@ LinearSolver = Literal[
     "MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR", "SEQUENTIAL_CHOLESKY", "SEQUENTIAL_QR", "CHOLMOD"
 ]
 Verbosity = Literal["SILENT", "TERMINATION", "ERROR", "VALUES", "DELTA", "LINEAR"]
-InitialGuess = Literal["spanning-tree", "file", "lago", "fastsync", "linear"]
+InitialGuess = Literal[
+    "spanning-tree", "file", "lago", "fastsync", "linear", "linear-paper", "linear-best"
+]
 
 #: initial guesses that are constructions (setup) rather than solvers (solve)
 _CHEAP_INITIAL = ("spanning-tree", "file", "argument")
@@ -88,8 +90,9 @@ class GtsamConfig:
     """Sigma (m and rad) of the prior that holds graph.anchor at its initial-guess pose."""
     initial: InitialGuess = "spanning-tree"
     """Initial guess: spanning-tree (compose along the MST preferring odometry), file (the
-    graph's vertex poses), lago, fastsync (their default configs) or linear (the linear
-    back-end, `linear-best` if registered else `linear`). An `initial` argument overrides it."""
+    graph's vertex poses), lago, fastsync (their default configs), linear (the linear
+    back-end, `linear-best` if registered else `linear`), or linear-paper / linear-best (that
+    preset by name). An `initial` argument overrides it."""
     use_gps: bool = True
     """Add the graph's planar GPS fixes as PoseTranslationPrior2D factors."""
 
@@ -159,13 +162,16 @@ def initial_poses(
 
         poses, diag = fastsync_poses(graph, FastSyncConfig())
         return poses, which, {f"initial_{k}": v for k, v in diag.items()}
-    if which == "linear":
+    if which in ("linear", "linear-paper", "linear-best"):
         from linslam.methods import get_method  # at solve time: back-ends never import each other
 
-        try:
-            method = get_method("linear-best")
-        except InputError:
-            method = get_method("linear")
+        if which != "linear":
+            method = get_method(which)
+        else:
+            try:
+                method = get_method("linear-best")
+            except InputError:
+                method = get_method("linear")
         est = method.solve(graph, method.config())
         return est.poses, which, {"initial_method": method.name, "initial_status": est.status}
     raise InputError(f"unknown initial guess {which!r}")

@@ -176,3 +176,16 @@ def test_a_duplicate_edge_is_accepted(name):
     assert len(graph.duplicate_edges()) == 2
     est = solve(graph, name)
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
+
+
+@pytest.mark.skipif(not _linear_available(), reason="the linear back-end is not registered yet")
+@pytest.mark.parametrize("preset", ["linear-paper", "linear-best"])
+def test_lm_from_a_named_linear_preset(preset):
+    """initial = linear-paper / linear-best runs that preset and reaches LM's minimum."""
+    graph = noisy_graph()
+    method = get_method("gtsam-lm")
+    est = method.solve(graph, method.config({"initial": preset}))
+    assert est.diagnostics["initial"] == preset
+    assert est.diagnostics["initial_method"] == preset
+    lm = solve(graph, "gtsam-lm")
+    assert est.diagnostics["edge_cost"] == pytest.approx(lm.diagnostics["edge_cost"], rel=1e-4)

@@ -21,6 +21,10 @@ from reports.html import markdown_to_html
 from reports.sections import Context, Section, build_section
 from reports.tables import Statistic
 
+SECTION_ORDER = ("reproduce", "knobs", "ablate-thresholds", "ablate-gps-triangles", "noise",
+                 "outliers", "scaling", "initialization", "real")
+"""Order of the sections in a report of several results folders."""
+
 
 def results_folders(path: str | Path) -> list[Path]:
     """`path` itself when it holds trials, else its sub-folders that do (sorted)."""
@@ -88,6 +92,8 @@ def build_report(results_dir: str | Path, report_dir: str | Path,
         results = load_results(folder)
         prefix = safe_name(results.name or folder.name)
         sections.append((results, build_section(Context(results, out, prefix, statistic))))
+    order = {kind: k for k, kind in enumerate(SECTION_ORDER)}
+    sections.sort(key=lambda rs: order.get(rs[0].section, len(order)))
     claims = [c for _, s in sections for c in s.claims]
     title = sections[0][0].name if len(sections) == 1 else Path(results_dir).name
     md = [f"# linslam report: {title}",

@@ -60,7 +60,8 @@ def _median(rows: pd.DataFrame, graph: str, method_base: str, col: str) -> float
     return float(v.median()) if len(v) else float("nan")
 
 
-C1_HYPOTHESIS = "The linear back-end is faster than nonlinear optimisation (GTSAM LM), at comparable accuracy."
+C1_HYPOTHESIS = ("The linear back-end is faster than nonlinear optimisation (GTSAM LM), at "
+                 "comparable accuracy.")
 C1_RULE = (
     "Per graph, medians over seeds of total time (setup + solve) and ATE against the truth. "
     f"Supported: linear-best is faster than gtsam-lm and its ATE is at most {C1_ACCURACY_FACTOR}x "
@@ -76,8 +77,10 @@ def judge_c1(rows: pd.DataFrame) -> Claim:
     best_wins, any_fast, parts = 0, 0, []
     usable = 0
     for g in graphs:
-        t_lm, a_lm = _median(ok, g, "gtsam-lm", "total_s"), _median(ok, g, "gtsam-lm", "ate_rmse")
-        t_b, a_b = _median(ok, g, "linear-best", "total_s"), _median(ok, g, "linear-best", "ate_rmse")
+        t_lm, a_lm = (_median(ok, g, "gtsam-lm", "total_s"),
+                      _median(ok, g, "gtsam-lm", "ate_rmse"))
+        t_b, a_b = (_median(ok, g, "linear-best", "total_s"),
+                    _median(ok, g, "linear-best", "ate_rmse"))
         t_p, a_p = (_median(ok, g, "linear-paper", "total_s"),
                     _median(ok, g, "linear-paper", "ate_rmse"))
         if not (np.isfinite(t_lm) and (np.isfinite(t_b) or np.isfinite(t_p))):
@@ -118,7 +121,7 @@ def slopes(rows: pd.DataFrame, col: str) -> dict[str, float]:
 
 def judge_c2(rows: pd.DataFrame) -> Claim:
     time_slopes = slopes(rows, "total_s")
-    mem = slopes(rows, "peak_rss_mb") if "peak_rss_mb" in rows else {}
+    mem = slopes(rows, "rss_growth_mb") if "rss_growth_mb" in rows else {}
     ekf = time_slopes.get("ekf", float("nan"))
     others = [v for k, v in time_slopes.items() if k != "ekf" and np.isfinite(v)]
     if not np.isfinite(ekf) or not others:

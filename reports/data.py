@@ -68,6 +68,9 @@ def load_results(folder: str | Path) -> Results:
     rows["graph_base"] = rows["graph_base"].fillna(rows["graph"])
     rows["method_base"] = rows["method_base"].fillna(rows["method"])
     rows["part"] = rows["part"].fillna("main")
+    if "peak_rss_mb" in rows and "base_rss_mb" in rows:  # what the trial itself added
+        rows["rss_growth_mb"] = (pd.to_numeric(rows["peak_rss_mb"], errors="coerce")
+                                 - pd.to_numeric(rows["base_rss_mb"], errors="coerce"))
     return Results(path, rows, spec)
 
 

@@ -170,6 +170,9 @@ def grouped_bars(
         ax.bar(xs + (k - (len(bars) - 1) / 2) * width, vals, width, color=st.color, label=bar)
     ax.set_xticks(xs, list(groups), rotation=15 if len(groups) > 4 else 0)
     _finish(ax, "", ylabel, title, False, logy)
+    low, high = ax.get_ylim()  # headroom for the legend above the tallest bar
+    ax.set_ylim(low, high * (4.0 if logy else 1.35))
+    ax.legend(fontsize=7, loc="upper center", ncol=min(4, max(1, len(bars))))
     return save(fig, folder, name)
 
 

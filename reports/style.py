@@ -41,6 +41,21 @@ REGISTRY: dict[str, Style] = {
     "fastsync": Style("#aec7e8", "h"),
     "ekf": Style("#000000", "x"),
     "truth": Style("#000000", "", "-"),
+    # labelled variants of the shipped configs (reproduce, knobs, initialization)
+    "linear-gps": Style("#1f77b4", "o", "-"),
+    "linear-nogps": Style("#1f77b4", "o", ":"),
+    "linear-removal": Style("#1f77b4", "o", "-"),
+    "linear-plain": Style("#1f77b4", "o", ":"),
+    "linear-rho1": Style("#d62728", "v", ":"),
+    "best-paper-variance": Style("#1f77b4", "o", "-"),
+    "best-propagated": Style("#9467bd", "D", "--"),
+    "lm-from-spanning-tree": Style("#2ca02c", "s"),
+    "lm-from-odometry": Style("#bcbd22", "p"),
+    "lm-from-lago": Style("#7f7f7f", "d"),
+    "lm-from-fastsync": Style("#aec7e8", "h"),
+    "lm-from-linear-paper": Style("#d62728", "v"),
+    "lm-from-linear-best": Style("#1f77b4", "o"),
+    "lm-gps": Style("#2ca02c", "s"),
 }
 
 _PALETTE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",

@@ -174,7 +174,7 @@ def paper_preset() -> LinearConfig:
 def best_preset() -> LinearConfig:
     """The most accurate combination of knobs on generated graphs (beyond the paper).
 
-    Chosen by three runs of `python -m experiments.sweep_linear sweep` (record:
+    Chosen by three runs of the (since retired) `experiments.sweep_linear sweep` (record:
     experiments/results/sweep_linear.csv.gz and its README), 36 generated graphs in all:
     manhattan (3500 poses) and intel (1728 poses) from `datasets.generate`, seeds 0-2, noise
     1x and 4x each generator's default sigmas, and per-edge noise spread 1 and 4
@@ -199,10 +199,14 @@ def best_preset() -> LinearConfig:
     of each edge_variance is within 1.2 % of the best. The worst case is manhattan at noise 4x
     and spread 4 (seed 2) for all of these.
 
-    On the real files (not used for the choice; `python -m experiments.sweep_linear real`),
+    On the real files (not used for the choice; now the `presets` part of
+    experiments/configs/knobs.toml),
     ATE against the LM optimum: intel 0.00073 m (paper preset 10.1 m), manhattan 1.14 m
-    (paper 23.3 m, f/f* 1.80), city10000 0.0042 m (paper 4.9 m). None of the generated
-    families reproduces how much worse L = 30 does on manhattan.g2o than L >= 100.
+    (paper 23.3 m, f/f* 1.80), city10000 0.0042 m (paper 4.9 m). None of the families
+    above reproduces how much worse L = 30 does on manhattan.g2o than L >= 100; the
+    `resimulate:manhattan` family (manhattan.g2o's topology and information, fresh noise) does,
+    because it keeps the near-coincident loop closures with near-singular translation
+    information that cause it (the `knobs` experiment, README).
     """
     return LinearConfig(
         axis_length=30.0,

@@ -27,7 +27,8 @@ F_TRUTH = Column("f_ratio_truth", "f/f_truth [-]")
 TOTAL_MS = Column("total_s", "total [ms]", scale=1000.0)
 SOLVE_MS = Column("solve_s", "solve [ms]", scale=1000.0)
 SCALE = Column("scale_error", "scale error [-]")
-RSS = Column("peak_rss_mb", "peak RSS [MB]")
+RSS = Column("rss_growth_mb", "memory [MB]")
+"""Peak resident memory of the trial's fresh process above its level after imports."""
 PRECISION = Column("precision", "precision [-]", better="higher")
 RECALL = Column("recall", "recall [-]", better="higher")
 REJECTED = Column("n_rejected", "rejected [edges]", better="none")
@@ -108,7 +109,8 @@ def add_figure(sec: Section, paths: Sequence[Path], caption: str) -> str:
     pdf = next((p for p in paths if p.suffix == ".pdf"), None)
     rel = f"figures/{png.name}"
     link = f" ([PDF](figures/{pdf.name}))" if pdf is not None else ""
-    sec.blocks.append(f"![{caption}]({rel})\n\n*Figure: {caption}*{link}")
+    alt = caption.replace("[", "(").replace("]", ")")  # brackets would end the alt text
+    sec.blocks.append(f"![{alt}]({rel})\n\n*Figure: {caption}*{link}")
     sec.figures += 1
     return rel
 

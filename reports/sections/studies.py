@@ -127,16 +127,20 @@ def scaling(ctx: Context) -> Section:
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows)
-        main_table(c, s, rows, "table", "Time and peak memory against poses.",
+        main_table(c, s, rows, "table", "Time and memory (peak resident memory above the "
+                   "process's level after imports) against poses.",
                    keys=("poses", "method"), columns=(TOTAL_MS, SOLVE_MS, RSS, ATE))
         paths, sl = figures.time_vs_poses(ok, "total_s", "total time [s]", c.figures,
                                           c.name("time"), title="time against poses")
         add_figure(s, paths, "Median total time against poses (log-log); least-squares slope "
                    "of log time on log poses per method in the legend")
-        if "peak_rss_mb" in ok and pd.to_numeric(ok["peak_rss_mb"], errors="coerce").notna().any():
-            paths, ml = figures.time_vs_poses(ok, "peak_rss_mb", "peak RSS [MB]", c.figures,
-                                              c.name("memory"), title="memory against poses")
-            add_figure(s, paths, "Median peak resident memory against poses (log-log), slopes")
+        memory = pd.to_numeric(ok.get("rss_growth_mb"), errors="coerce")
+        if memory is not None and memory.notna().any():
+            paths, ml = figures.time_vs_poses(ok, "rss_growth_mb", "memory above start [MB]",
+                                              c.figures, c.name("memory"),
+                                              title="memory against poses")
+            add_figure(s, paths, "Median peak resident memory of each trial's fresh process "
+                       "above its level after imports, against poses (log-log), slopes")
         else:
             ml = {}
         lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]

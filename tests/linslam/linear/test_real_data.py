@@ -40,9 +40,9 @@ def test_building_the_city10000_equations_takes_under_50_ms(shared_data):
 
 
 def gtsam_optimum(graph):
-    from experiments.sweep_linear import gtsam_optimum as optimum
+    from linslam.optimum import best_known_optimum
 
-    return optimum(graph)
+    return best_known_optimum(graph, cache_dir=False).poses
 
 
 @pytest.mark.slow

@@ -56,11 +56,17 @@ def provenance(results: Results) -> str:
             env = json.loads(env_path.read_text(encoding="utf-8"))
         except ValueError:
             env = {}
-        commit = env.get("git_commit") or env.get("commit")
-        bits = [f"commit {commit}" if commit else None,
+        git = env.get("git") or {}
+        commit = git.get("commit") if isinstance(git, dict) else None
+        dirty = " (uncommitted changes)" if isinstance(git, dict) and git.get("dirty") else ""
+        packages = env.get("packages") or {}
+        bits = [f"commit {str(commit)[:12]}{dirty}" if commit else None,
                 f"Python {env.get('python')}" if env.get("python") else None,
                 f"CPU {env.get('cpu')}" if env.get("cpu") else None,
-                f"{env.get('cpu_count')} cores" if env.get("cpu_count") else None]
+                f"{env.get('cpu_count')} cores" if env.get("cpu_count") else None,
+                ", ".join(f"{k} {packages[k]}" for k in ("numpy", "scipy", "gtsam")
+                          if k in packages) or None,
+                "CHOLMOD" if env.get("cholmod") else None]
         if any(bits):
             lines.append("Environment: " + ", ".join(b for b in bits if b) + " (env.json).")
     missing = rows.attrs.get("missing", [])

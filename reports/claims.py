@@ -131,9 +131,9 @@ def judge_c2(rows: pd.DataFrame) -> Claim:
     verdict: Verdict = ("supported" if ekf >= C2_MIN_SLOPE and ekf - top >= C2_MIN_MARGIN else
                         "not supported" if ekf <= top else "mixed")
     ev = "time slopes " + ", ".join(f"{k} {v:.2f}" for k, v in time_slopes.items())
+    mem = {k: v for k, v in mem.items() if np.isfinite(v)}
     if mem:
-        ev += "; peak-memory slopes " + ", ".join(f"{k} {v:.2f}" for k, v in mem.items()
-                                                  if np.isfinite(v))
+        ev += "; memory slopes " + ", ".join(f"{k} {v:.2f}" for k, v in mem.items())
     return Claim("C2", C2_HYPOTHESIS, C2_RULE, verdict, ev)
 
 

@@ -149,7 +149,17 @@ def scaling(ctx: Context) -> Section:
             lines.append(f"| {m} | {sl[m]:.2f} | {ml.get(m, float('nan')):.2f} | {largest} |")
         s.blocks.append("Fitted log-log slopes (over the per-size medians):\n\n" + "\n".join(lines))
 
-    return _parts(ctx, sec, per_part)
+    # one figure over every part: the parts of `scaling` are ranges of the same sweep
+    parts = ctx.results.rows["part"].unique()
+    if len(parts) > 1:
+        sec.blocks.append("Parts: " + ", ".join(
+            f"{p} ({ctx.results.part_description(str(p)) or 'no description'})" for p in parts)
+            + ". The table and figures below pool them.")
+    per_part(ctx, sec, ctx.results.rows)
+    fails = failures_block(ctx.results.rows)
+    if fails:
+        sec.blocks.append(fails)
+    return sec
 
 
 #: f/f* at most this counts as reaching the best-known minimum

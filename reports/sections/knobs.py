@@ -38,8 +38,42 @@ NEAR_T = 0.1
 ANISOTROPY = 100.0
 
 
+HOW_CHOSEN = (
+    "**How linear-best was chosen.** By a sweep over generated graphs only (113 combinations of "
+    "axis length, equation form, edge variance and refinement on 36 Manhattan-like and "
+    "Intel-like graphs; record `experiments/results/sweep_linear.csv.gz`, read with pandas as "
+    "its README shows): the geometric mean over graphs of ATE / ATE(LM optimum), both against "
+    "the truth; among the combinations within 1 % of the best, the smallest worst case (L = 30, "
+    "division-free equations, the paper's scalar variance, one Gauss-Newton step). That rule "
+    "could not see the L = 30 failure on manhattan.g2o: the generated graphs share one "
+    "information matrix per edge kind, and the truth hides a 0.1-1 m gap that the best-known "
+    "optimum shows. The `presets` part below scores the presets against both.")
+
+MECHANISM = (
+    "**Why L = 30 fails on manhattan.g2o (mechanism).** About 43 % of its loop closures join "
+    "poses less than 0.1 m apart (revisits) and carry translation information that is nearly "
+    "singular: about 0.15 m of standard deviation in one direction and about 1 mm in the other "
+    "(eigenvalues about 44 against 1e5-6e6), and a rotation standard deviation 2.5 times "
+    "odometry's. The best-known optimum pins those revisits to a line. The linear stage weighs "
+    "each edge's two equations by one scalar variance (\"paper\": the mean of the covariance "
+    "diagonal), which cannot express that, so its least-squares map differs from the optimum "
+    "in rotation (the rotation-error figure; the position-error figure shows which part of the "
+    "map is off by how much). From there the single Gauss-Newton step of linear-best is "
+    "cut to a fraction (the step-length figure) and most of the error remains; a longer axis "
+    "moves the equations' weight towards rotations, where the scalar weight is less wrong, and "
+    "the propagated variance, which carries each edge's full covariance, removes the failure at "
+    "L >= 100. Checked on the file (`tests/linslam/linear/test_axis_length_mechanism.py`, "
+    "slow): giving those 845 edges odometry information makes L = 30 accurate with a full "
+    "step (giving them odometry's rotation information alone does not: 1.0 m), and twelve "
+    "Gauss-Newton steps from the failing estimate reach the optimum (same "
+    "basin: one step is the limit). The generated family that reproduces it is "
+    "`resimulate:manhattan` (manhattan.g2o's topology and information, fresh noise); the "
+    "Manhattan-like generator's graphs, whose edges share one information matrix, do not.")
+
+
 def build(ctx: Context) -> Section:
     sec = Section("Knobs of the linear back-end")
+    sec.blocks += [HOW_CHOSEN, MECHANISM]
     rows = ctx.results.rows
     for part, prows in rows.groupby("part", sort=False):
         c = Context(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic)

@@ -162,8 +162,11 @@ def scaling(ctx: Context) -> Section:
     return sec
 
 
-#: f/f* at most this counts as reaching the best-known minimum
-REACHED_TOL = 1e-6
+#: a trial reached the best-known minimum when f/f* <= 1 + REACHED_TOL ...
+REACHED_TOL = 1e-4
+#: ... and its ATE against that minimum's poses is at most this (metres): distinct minima can
+#: lie within 0.02 % in cost and tens of metres apart
+REACHED_ATE = 0.05
 
 
 def initialization(ctx: Context) -> Section:
@@ -172,15 +175,20 @@ def initialization(ctx: Context) -> Section:
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows).copy()
         noise_col = next((k for k in ("graph.noise_r", "graph.noise_t") if k in ok), None)
-        ok["reached"] = pd.to_numeric(ok["f_ratio"], errors="coerce") <= 1 + REACHED_TOL
+        ratio = pd.to_numeric(ok["f_ratio"], errors="coerce")
+        opt_ate = pd.to_numeric(ok.get("opt_ate_rmse", pd.Series(np.nan, index=ok.index)),
+                                errors="coerce")
+        ok["reached"] = (ratio <= 1 + REACHED_TOL) & ~(opt_ate > REACHED_ATE)
         keys = ([noise_col] if noise_col else []) + ["method"]
         table = aggregate(
             ok.assign(reached=ok["reached"].astype(float)), keys,
-            (Column("reached", "reached f* [share]", better="higher"), F_RATIO, ATE, TOTAL_MS),
+            (Column("reached", "reached f* [share]", better="higher"), F_RATIO,
+             Column("opt_ate_rmse", "ATE vs optimum [m]"), ATE, TOTAL_MS),
             c.name("table"),
-            f"LM from each start: share of trials whose final cost is within {REACHED_TOL:g} "
-            "(relative) of the best-known minimum f*, f/f*, ATE against the truth, and total "
-            "time including the initializer.", "mean", bold_within=keys[:-1])
+            f"LM from each start: share of trials that reached the best-known minimum (f/f* at "
+            f"most 1 + {REACHED_TOL:g} and ATE against its poses at most {REACHED_ATE:g} m), "
+            "f/f*, ATE against the truth, and total time including the initializer.", "mean",
+            bold_within=keys[:-1])
         add_table(c, s, table)
         if noise_col:
             data = ok.assign(reached=ok["reached"].astype(float),

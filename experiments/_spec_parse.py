@@ -272,7 +272,8 @@ def _check_quick(table: Any, ctx: _Ctx, where: str, top: bool) -> dict[str, Any]
         if key in quick:
             ctx.labels(quick[key], f"{where}.{key}")
     if "graph_options" in quick:
-        ctx.table(quick["graph_options"], f"{where}.graph_options")
+        options = ctx.table(quick["graph_options"], f"{where}.graph_options")
+        ctx.check_keys(options, _generator_fields(), f"{where}.graph_options")
     if "sweep" in quick:
         ctx.sweep(quick["sweep"], f"{where}.sweep")
     if "timing" in quick:
@@ -340,6 +341,8 @@ def parse_document(data: dict[str, Any], source: str, quick: bool, check: bool
             if "name" not in p:
                 raise ctx.error(f"parts[{k}]", "a part needs a name")
             ctx.text(p["name"], f"parts[{k}].name")
+            if "description" in p and not isinstance(p["description"], str):
+                raise ctx.error(f"parts[{k}].description", "expected a string")
         names = [str(p["name"]) for p in tables]
         _unique(names, "part", ctx, "parts")
         part_quick = [_check_quick(p["quick"], ctx, f"parts[{k}].quick", False)
@@ -349,6 +352,8 @@ def parse_document(data: dict[str, Any], source: str, quick: bool, check: bool
         if "parts" in top_quick:
             raise ctx.error("quick.parts", "this config has no [[parts]]")
         tables, part_quick, wheres = [data], [{}], [""]
+    if quick and "quick" not in data and not any(part_quick):
+        raise ctx.error("quick", "--quick: this config has no [quick] table")
     quicks = [_merge_quick(top_quick, pq) if quick else None for pq in part_quick]
     parts = [_parse_part(t, data, q, check, ctx, w)
              for t, q, w in zip(tables, quicks, wheres, strict=True)]

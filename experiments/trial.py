@@ -31,8 +31,11 @@ from typing import Any
 import numpy as np
 
 from experiments.spec import GraphSpec, Trial
-from linslam.errors import InputError
+from linslam.errors import InputError, LinslamError
 from linslam.graph import EdgeKind, PoseGraph
+
+TRIAL_BLAS_THREADS = 1
+"""BLAS/OpenMP threads a trial may use (threadpoolctl), wherever it runs."""
 
 SHARED_OPTIMUM_KEYS = frozenset({"f", "f_star", "f_ratio", "optimum_start", "flat_optimum",
                                  "extent"})
@@ -86,6 +89,23 @@ def _scalar(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v if isinstance(v, (bool, int, float, str)) or v is None else None
+
+
+def _json_diagnostics(diagnostics: dict[str, Any]) -> dict[str, Any]:
+    """The back-end's diagnostics that fit in JSON: scalars, short lists of scalars, and the
+    rejected edges in full."""
+    out: dict[str, Any] = {}
+    for key, value in diagnostics.items():
+        if isinstance(value, (list, tuple, np.ndarray)):
+            items = np.asarray(value).ravel().tolist() if isinstance(value, np.ndarray) \
+                else list(value)
+            if key == "rejected_edges" or len(items) <= 1000:
+                cleaned = [_scalar(v) for v in items]
+                if all(c is not None or v is None for c, v in zip(cleaned, items, strict=True)):
+                    out[key] = cleaned
+        elif _scalar(value) is not None:
+            out[key] = _scalar(value)
+    return out
 
 
 def _file_text(write: Any) -> str:
@@ -160,7 +180,7 @@ def base_row(trial: Trial, section: str) -> dict[str, Any]:
 
 
 def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = None,
-                  blas_limit: int | None = 1) -> dict[str, Any]:
+                  blas_limit: int | None = TRIAL_BLAS_THREADS) -> dict[str, Any]:
     """Run one trial; returns {"record": trial record, "files": {relative path: text}}.
 
     BLAS is limited to `blas_limit` threads while it runs (None: no limit).
@@ -195,8 +215,7 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             record["config"] = to_dict(config)
             est = method.solve(graph, config)
             record.update(config=est.config, phases=est.phases, backend_cost=est.cost,
-                          diagnostics={k: _scalar(v) for k, v in est.diagnostics.items()
-                                       if _scalar(v) is not None})
+                          diagnostics=_json_diagnostics(est.diagnostics))
             row.update(setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,
                        iterations=est.iterations, message=" ".join(est.message.split()))
             row.update(_rejections(graph, est.diagnostics))
@@ -211,8 +230,8 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             rel = f"trials/{trial.trial_id}.g2o"
             files[rel] = _file_text(lambda p: write_g2o(p, graph, est.poses))
             row.update(estimate_file=rel, status=est.status)
-    except InputError as err:  # bad input or a back-end's refusal (SolverError): the row says
-        row["error"] = f"{type(err).__name__}: {err}"
+    except LinslamError as err:  # bad input, a back-end's refusal or failure: the row says
+        row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
     except Exception as err:  # unexpected: keep the traceback in the trial file
         row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
         record["traceback"] = traceback.format_exc()

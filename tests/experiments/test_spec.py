@@ -100,7 +100,11 @@ n = 50
     assert [(t.part, t.seed, t.timing) for t in spec.trials()] == [
         ("c1", 3, True), ("c2", 0, False), ("c2", 1, False)]
     quick = load_spec(tmp_path / "c.toml", quick=True)
-    assert [(t.part, t.seed) for t in quick.trials()] == [("c1", 3), ("c2", 1)]
+    assert [(t.part, t.seed, t.timing) for t in quick.trials()] == [("c1", 3, True),
+                                                                    ("c2", 1, False)]
+    in_process = load_spec(_write(tmp_path, text + "[quick]\ntiming = false\n"), quick=True)
+    assert not any(t.timing for t in in_process.trials())
+    assert all(t.timing for t in load_spec(tmp_path / "c.toml").trials() if t.part == "c1")
 
 
 def test_optimum_defaults(tmp_path):
@@ -152,6 +156,13 @@ def test_bad_config_is_exit_2_naming_key_and_file(tmp_path, capsys, edit, messag
     line = capsys.readouterr().err.strip()
     assert "bad.toml" in line and len(line.splitlines()) == 1
     assert not (tmp_path / "out" / "trials").exists()  # nothing ran
+
+
+def test_quick_needs_a_quick_table():
+    data = {"graphs": [{"kind": "intel"}], "methods": [{"name": "gtsam-lm"}]}
+    with pytest.raises(InputError, match="no \\[quick\\] table"):
+        parse_spec(data, "x.toml", quick=True)
+    assert parse_spec(data, "x.toml").variant == "full"
 
 
 def test_duplicate_graph_labels_refused():

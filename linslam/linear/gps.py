@@ -155,9 +155,9 @@ class CrossSample:
 
 def _distinct_triples(k: int, size: int, rng: np.random.Generator) -> IntArray:
     """`size` uniformly random sets of three distinct indices in 0..k-1, sorted, (size, 3)."""
-    a = rng.integers(0, k, size)
-    b = rng.integers(0, k - 1, size)
-    c = rng.integers(0, k - 2, size)
+    # one call, row by row: a longer batch extends a shorter one (the draw count is exact)
+    abc = rng.integers(0, np.array([k, k - 1, k - 2]), size=(size, 3))
+    a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
     b = b + (b >= a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     c = c + (c >= lo)
@@ -408,6 +408,13 @@ def gps_equations(graph: PoseGraph, config: LinearConfig) -> GpsEquations:
         cross, draws = sample.triangles, sample.draws
         tri = Triangles(*(np.concatenate([getattr(adjacent, f), getattr(cross, f)])
                           for f in ("i", "j", "k")))
+        # two fixes of one pose (possible in graphs built in memory; the CLI averages them)
+        # would make the equation read p_k = p_i: such triangles carry no shape and are dropped
+        node = fixes.node
+        own = (node[tri.i] != node[tri.j]) & (node[tri.i] != node[tri.k])
+        own &= node[tri.j] != node[tri.k]
+        if not own.all():
+            tri = Triangles(tri.i[own], tri.j[own], tri.k[own])
         if len(tri):
             parts.append(triangle_rows(fixes, tri, n, config.gps_weighting))
     absolute = config.gps_mode in ("absolute", "both")

@@ -50,7 +50,7 @@ HOW_CHOSEN = (
     "optimum shows. The `presets` part below scores the presets against both.")
 
 MECHANISM = (
-    "**Why L = 30 fails on manhattan.g2o (mechanism).** About 43 % of its loop closures join "
+    "**Why L = 30 fails on manhattan.g2o (mechanism).** About 44 % of its loop closures join "
     "poses less than 0.1 m apart (revisits) and carry translation information that is nearly "
     "singular: about 0.15 m of standard deviation in one direction and about 1 mm in the other "
     "(eigenvalues about 44 against 1e5-6e6), and a rotation standard deviation 2.5 times "
@@ -63,7 +63,7 @@ MECHANISM = (
     "moves the equations' weight towards rotations, where the scalar weight is less wrong, and "
     "the propagated variance, which carries each edge's full covariance, removes the failure at "
     "L >= 100. Checked on the file (`tests/linslam/linear/test_axis_length_mechanism.py`, "
-    "slow): giving those 845 edges odometry information makes L = 30 accurate with a full "
+    "slow): giving those 862 edges odometry information makes L = 30 accurate with a full "
     "step (giving them odometry's rotation information alone does not: 1.0 m), and twelve "
     "Gauss-Newton steps from the failing estimate reach the optimum (same "
     "basin: one step is the limit). The generated family that reproduces it is "

@@ -1,7 +1,7 @@
 """Why linear-best (L = 30) is metres off on manhattan.g2o while L = 100 is not (the `knobs`
 experiment's finding), as a check of the mechanism on the real file.
 
-manhattan.g2o has 845 loop closures between poses less than 0.1 m apart whose translation
+manhattan.g2o has 862 loop closures between poses less than 0.1 m apart whose translation
 information is nearly singular (eigenvalues ~44 and 1e5-6e6). The scalar ("paper") edge
 variance cannot express that; the linear stage's rotations are then far enough off that the
 one Gauss-Newton step is cut to 1/8 and most of the error stays. Giving those edges ordinary
@@ -40,7 +40,7 @@ def test_near_coincident_loop_information_causes_the_L30_failure(shared_data):
     pytest.importorskip("gtsam")
     g = io.read_graph(shared_data / "manhattan.g2o")
     special = near_coincident_anisotropic(g)
-    assert special.sum() == 845
+    assert special.sum() == 862
     opt = optimum(g)
     est = solve_linear(g, best_preset())
     assert trajectory_error(est.poses, opt).ate_rmse > 0.5

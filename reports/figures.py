@@ -144,13 +144,17 @@ def precision_recall(
 def binned_curves(
     curves: dict[str, tuple[str, FloatArray, FloatArray]], xlabel: str, ylabel: str,
     folder: Path, name: str, title: str = "", logy: bool = False,
+    variants: dict[str, int] | None = None,
 ) -> list[Path]:
-    """Pre-computed curves: label -> (method base name, x, y)."""
+    """Pre-computed curves: label -> (method base name, x, y). `variants` numbers curves of
+    one method (0: the method's own style; 1, 2, ...: dotted / dash-dotted, hollow markers)."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, (base, xs, ys) in curves.items():
         st = method_style(base)
-        ax.plot(xs, ys, color=st.color, marker=st.marker, linestyle=st.linestyle, markersize=4,
-                label=label)
+        k = (variants or {}).get(label, 0)
+        line = st.linestyle if k == 0 else (":", "-.", "--")[(k - 1) % 3]
+        ax.plot(xs, ys, color=st.color, marker=st.marker, linestyle=line, markersize=5,
+                markerfacecolor=st.color if k == 0 else "white", label=label)
     _finish(ax, xlabel, ylabel, title, False, logy)
     return save(fig, folder, name)
 

@@ -56,13 +56,15 @@ MECHANISM = (
     "(eigenvalues about 44 against 1e5-6e6), and a rotation standard deviation 2.5 times "
     "odometry's. The best-known optimum pins those revisits to a line. The linear stage weighs "
     "each edge's two equations by one scalar variance (\"paper\": the mean of the covariance "
-    "diagonal), which cannot express that, so its least-squares map differs from the optimum "
-    "in rotation (the rotation-error figure; the position-error figure shows which part of the "
-    "map is off by how much). From there the single Gauss-Newton step of linear-best is "
-    "cut to a fraction (the step-length figure) and most of the error remains; a longer axis "
-    "moves the equations' weight towards rotations, where the scalar weight is less wrong, and "
-    "the propagated variance, which carries each edge's full covariance, removes the failure at "
-    "L >= 100. Checked on the file (`tests/linslam/linear/test_axis_length_mechanism.py`, "
+    "diagonal), which cannot express that, so its least-squares map differs from the optimum, "
+    "first in rotation (the rotation-error figure: about 0.075 rad RMSE at L = 30, 0.018 rad at "
+    "L = 100); the position error grows with graph distance from the anchor (the "
+    "where-figure). The single Gauss-Newton step of linear-best is then cut to 1/8 at either L "
+    "(the step-length figure), so what remains is set by how far off the linear stage was; a "
+    "longer axis weighs the rotations more, where the scalar weight is less wrong (0.22 m at "
+    "L = 100), and the propagated variance, which carries each edge's full covariance, removes "
+    "the failure from L = 100 on (0.005 m, full step). Checked on the file "
+    "(`tests/linslam/linear/test_axis_length_mechanism.py`, "
     "slow): giving those 862 edges odometry information makes L = 30 accurate with a full "
     "step (giving them odometry's rotation information alone does not: 1.0 m), and twelve "
     "Gauss-Newton steps from the failing estimate reach the optimum (same "
@@ -124,14 +126,16 @@ def axis_analysis(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
                        "(median and IQR over seeds)")
         curves = error_by_distance(ctx, g, (30.0, 100.0))
         if curves:
+            variants = {label: 0 if label.endswith("L = 30") else 1 for label in curves}
             paths = figures.binned_curves(curves, "graph distance from the anchor [edges]",
                                           "position error after SE(2) alignment [m]",
                                           ctx.figures, ctx.name(f"axis-where-{gbase}"),
-                                          title=f"{gbase}: where the map is wrong", logy=True)
+                                          title=f"{gbase}: where the map is wrong", logy=True,
+                                          variants=variants)
             add_figure(sec, paths, f"Which part of the map is wrong on {gbase}: median position "
                        "error (against the optimum where computed, else the truth) per band of "
                        "graph distance from the anchor, for L = 30 and L = 100")
-        sec.blocks.append(finding(ctx, g, str(gbase)))
+        sec.blocks.append(finding(ctx, g, str(gbase), curves))
 
 
 def error_by_distance(ctx: Context, rows: pd.DataFrame, lengths: tuple[float, ...],
@@ -176,9 +180,16 @@ def near_coincident_loops(ctx: Context, row: pd.Series) -> tuple[int, int]:
     return int(np.count_nonzero(loop & (t < NEAR_T) & aniso)), int(np.count_nonzero(loop))
 
 
-def finding(ctx: Context, rows: pd.DataFrame, graph: str) -> str:
+def finding(ctx: Context, rows: pd.DataFrame, graph: str,
+            curves: dict[str, tuple[str, np.ndarray, np.ndarray]] | None = None) -> str:
     """The L = 30 against L = 100 comparison on one graph, in numbers from these trials."""
     lines = [f"**L = 30 against L = 100 on {graph}.**"]
+    for label, (_, xs, ys) in (curves or {}).items():
+        if label.endswith("L = 30") and len(xs) >= 2:
+            half = xs <= np.median(xs)
+            lines.append(f"Where ({label}): median position error {np.median(ys[half]):.3g} m "
+                         f"up to {np.median(xs):.0f} edges from the anchor, "
+                         f"{np.median(ys[~half]):.3g} m beyond.")
     for base, g in rows.groupby("method_base", sort=False):
         med = g.groupby("L")[["acc", "gn_step", "rot_rmse"]].median()
         if 30.0 in med.index and 100.0 in med.index:

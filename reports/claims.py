@@ -176,6 +176,10 @@ def judge_c3(rows: pd.DataFrame) -> Claim:
     r = paired_ratios(rows, C3_WITH, C3_WITHOUT)
     ev = (f"{len(r)} pairs; ratio < 1 in {float((r < 1).mean()):.0%}, median ratio "
           f"{float(r.median()):.3g}" if len(r) else "no pairs")
+    absolute = paired_ratios(rows, "linear-gps-absolute", C3_WITHOUT)
+    if len(absolute):  # context, not part of the rule
+        ev += (f" (beside, absolute GPS equations, beyond the paper: median ratio "
+               f"{float(absolute.median()):.3g})")
     return Claim("C3", C3_HYPOTHESIS, rule, _paired_verdict(r), ev)
 
 

@@ -44,6 +44,7 @@ REGISTRY: dict[str, Style] = {
     # labelled variants of the shipped configs (reproduce, knobs, initialization)
     "linear-gps": Style("#1f77b4", "o", "-"),
     "linear-nogps": Style("#1f77b4", "o", ":"),
+    "linear-gps-absolute": Style("#17becf", "P", "-."),
     "linear-removal": Style("#1f77b4", "o", "-"),
     "linear-plain": Style("#1f77b4", "o", ":"),
     "linear-rho1": Style("#d62728", "v", ":"),

@@ -23,7 +23,7 @@ def test_demo_writes_the_report_with_verdicts_tables_and_figures(tmp_path, capsy
     assert all((tmp_path / "d" / "report" / f).exists() for f in figures)
     # a second run resumes: nothing to run again, the same report
     assert main(["demo", "-o", str(tmp_path / "d")]) == 0
-    assert "0 of 25 trials to run" in capsys.readouterr().err
+    assert re.search(r"0 of \d+ trials to run", capsys.readouterr().err)
 
 
 def test_demo_refuses_bad_jobs(capsys):

@@ -47,19 +47,30 @@ def _quartiles(values: pd.Series) -> tuple[float, float, float]:
     return float(q1), float(q2), float(q3)
 
 
+def _mean_se(values: pd.Series) -> tuple[float, float, float]:
+    v = pd.to_numeric(values, errors="coerce").to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return (np.nan, np.nan, np.nan)
+    m = float(v.mean())
+    se = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+    return m - se, m, m + se
+
+
 def metric_vs_parameter(
     rows: pd.DataFrame, x: str, y: str, series: str, xlabel: str, ylabel: str,
     folder: Path, name: str, title: str = "", logx: bool = False, logy: bool = False,
-    style_key: str = "method_base",
+    style_key: str = "method_base", statistic: str = "median",
 ) -> list[Path]:
-    """Median of `y` against `x`, one line per value of `series`, IQR error bars."""
+    """Median of `y` against `x`, one line per value of `series`, IQR error bars
+    (`statistic="mean"`: the mean with standard-error bars, e.g. for shares of 0/1 outcomes)."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, group in rows.groupby(series, sort=False):
         base = str(group[style_key].iloc[0]) if style_key in group else str(label)
         st = method_style(base)
         xs, med, lo, hi = [], [], [], []
         for xv, g in group.groupby(x, sort=True):
-            q1, q2, q3 = _quartiles(g[y])
+            q1, q2, q3 = _quartiles(g[y]) if statistic == "median" else _mean_se(g[y])
             if np.isfinite(q2):
                 xs.append(float(xv))
                 med.append(q2)

@@ -197,9 +197,10 @@ def initialization(ctx: Context) -> Section:
                                               "rotation noise sigma [rad]" if "noise_r" in
                                               noise_col else "translation noise sigma [m]",
                                               "reached f* [share of seeds]", c.figures,
-                                              c.name("reached"), title="LM from each start")
+                                              c.name("reached"), title="LM from each start",
+                                              statistic="mean")
             add_figure(s, fig, "Share of seeds where LM reaches the best-known minimum, per "
-                       "start, against noise (bars: IQR over seeds of the 0/1 outcome)")
+                       "start, against noise (bars: standard error of the share)")
             fig = figures.metric_vs_parameter(data, "x", "total_s", "method", "noise",
                                               "total time [s]", c.figures, c.name("time"),
                                               title="time", logy=True)
@@ -222,7 +223,9 @@ def real(ctx: Context) -> Section:
                    "time.", columns=(F_RATIO, ATE, ROT, TOTAL_MS))
         graphs = list(dict.fromkeys(ok["graph"]))
         methods = list(dict.fromkeys(ok["method"]))
-        for col, label, stem in (("f_ratio", "f/f* [-] (median)", "fratio"),
+        ok = ok.assign(excess=np.maximum(pd.to_numeric(ok["f_ratio"], errors="coerce") - 1.0,
+                                         1e-12))
+        for col, label, stem in (("excess", "f/f* - 1 [-] (median; floor 1e-12)", "fratio"),
                                  ("total_s", "total time [s] (median)", "time")):
             table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
             paths = figures.grouped_bars(table, graphs, methods, label, c.figures, c.name(stem))

@@ -93,7 +93,9 @@ def _c2(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
                                          ctx.figures, ctx.name("c2-memory"),
                                          title="C2: memory against poses")
         add_figure(sec, paths, "C2: median peak resident memory of the trial's fresh process "
-                   "above its level after imports, against poses (log-log), slope per method")
+                   "above its level after imports, against poses (log-log), slope per method; a "
+                   "method whose "
+                   "peak never rose above that level (0 MB) has no points")
     s = slopes(ok, "total_s")
     sec.blocks.append("Time slopes: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()
                                                    if np.isfinite(v)) + ".")

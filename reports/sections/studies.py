@@ -140,7 +140,9 @@ def scaling(ctx: Context) -> Section:
                                               c.figures, c.name("memory"),
                                               title="memory against poses")
             add_figure(s, paths, "Median peak resident memory of each trial's fresh process "
-                       "above its level after imports, against poses (log-log), slopes")
+                       "above its level after imports, against poses (log-log), slopes; a "
+                       "method whose "
+                       "peak never rose above that level (0 MB) has no points")
         else:
             ml = {}
         lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]

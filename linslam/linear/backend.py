@@ -344,8 +344,8 @@ def finish_linear(
         )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
-        alphas, before = [], graph_cost(graph, poses)
-        after = before
+        alphas: list[float] = []
+        before = after = graph_cost(graph, poses)
         for _ in range(config.gauss_newton_steps):
             # with GPS rows the objective includes them: let the step evaluate its own start
             poses, before_k, after, alpha = gauss_newton_step(

@@ -50,6 +50,7 @@ REGISTRY: dict[str, Style] = {
     "linear-rho1": Style("#d62728", "v", ":"),
     "best-paper-variance": Style("#1f77b4", "o", "-"),
     "best-propagated": Style("#9467bd", "D", "--"),
+    "old-best-L30-paper": Style("#8c564b", "o", "--"),
     "lm-from-spanning-tree": Style("#2ca02c", "s"),
     "lm-from-odometry": Style("#bcbd22", "p"),
     "lm-from-lago": Style("#7f7f7f", "d"),

@@ -39,15 +39,17 @@ ANISOTROPY = 100.0
 
 
 HOW_CHOSEN = (
-    "**How linear-best was chosen.** By a sweep over generated graphs only (113 combinations of "
-    "axis length, equation form, edge variance and refinement on 36 Manhattan-like and "
-    "Intel-like graphs; record `experiments/results/sweep_linear.csv.gz`, read with pandas as "
-    "its README shows): the geometric mean over graphs of ATE / ATE(LM optimum), both against "
-    "the truth; among the combinations within 1 % of the best, the smallest worst case (L = 30, "
-    "division-free equations, the paper's scalar variance, one Gauss-Newton step). That rule "
-    "could not see the L = 30 failure on manhattan.g2o: the generated graphs share one "
-    "information matrix per edge kind, and the truth hides a 0.1-1 m gap that the best-known "
-    "optimum shows. The `presets` part below scores the presets against both.")
+    "**How linear-best was chosen.** First by a sweep over generated graphs only (113 "
+    "combinations on 36 Manhattan-like and Intel-like graphs; record "
+    "`experiments/results/sweep_linear.csv.gz`, read with pandas as its README shows): the "
+    "geometric mean of ATE / ATE(LM optimum), both against the truth, then the smallest worst "
+    "case within 1 % of the best. That gave L = 30 with the paper's scalar variance and could "
+    "not see its failure on manhattan.g2o: the generated graphs share one information matrix "
+    "per edge kind, and the truth hides a 0.1-1 m gap that the best-known optimum shows. It "
+    "was re-chosen (issue 11, `best_preset()`'s docstring, "
+    "`experiments/results/choose_linear_best.json`) by f/f* against the best-known optimum on "
+    "generated and real graphs within a time budget: L = 300 with the propagated variance. "
+    "The `presets` part below scores the old and new presets against both yardsticks.")
 
 MECHANISM = (
     "**Why L = 30 fails on manhattan.g2o (mechanism).** About 44 % of its loop closures join "
@@ -59,7 +61,8 @@ MECHANISM = (
     "diagonal), which cannot express that, so its least-squares map differs from the optimum, "
     "first in rotation (the rotation-error figure: about 0.075 rad RMSE at L = 30, 0.018 rad at "
     "L = 100); the position error grows with graph distance from the anchor (the "
-    "where-figure). The single Gauss-Newton step of linear-best is then cut to 1/8 at either L "
+    "where-figure). The single Gauss-Newton step of the old linear-best is then cut to 1/8 at "
+    "either L "
     "(the step-length figure), so what remains is set by how far off the linear stage was; a "
     "longer axis weighs the rotations more, where the scalar weight is less wrong (0.22 m at "
     "L = 100), and the propagated variance, which carries each edge's full covariance, removes "

@@ -61,6 +61,7 @@ def metric_vs_parameter(
     rows: pd.DataFrame, x: str, y: str, series: str, xlabel: str, ylabel: str,
     folder: Path, name: str, title: str = "", logx: bool = False, logy: bool = False,
     style_key: str = "method_base", statistic: str = "median",
+    references: pd.DataFrame | None = None, symlogx: bool = False,
 ) -> list[Path]:
     """Median of `y` against `x`, one line per value of `series`, IQR error bars
     (`statistic="mean"`: the mean with standard-error bars, e.g. for shares of 0/1 outcomes)."""
@@ -80,7 +81,18 @@ def metric_vs_parameter(
             continue
         ax.errorbar(xs, med, yerr=[lo, hi], label=str(label), color=st.color, marker=st.marker,
                     linestyle=st.linestyle, capsize=3, markersize=5)
-    _finish(ax, xlabel, ylabel, title, logx, logy)
+    if references is not None:  # methods that do not take the parameter: their median, flat
+        for label, group in references.groupby(series, sort=False):
+            base = str(group[style_key].iloc[0]) if style_key in group else str(label)
+            value = pd.to_numeric(group[y], errors="coerce").median()
+            if np.isfinite(value):
+                ax.axhline(value, color=method_style(base).color, linestyle="--", linewidth=1,
+                           label=f"{label} (not swept)")
+    if symlogx:
+        ax.set_xscale("symlog", linthresh=10.0)
+        top = float(pd.to_numeric(rows[x], errors="coerce").max())
+        ax.set_xlim(-1.0, top * 1.6)
+    _finish(ax, xlabel, ylabel, title, logx and not symlogx, logy)
     return save(fig, folder, name)
 
 

@@ -58,6 +58,27 @@ REGISTRY: dict[str, Style] = {
     "lm-from-linear-paper": Style("#d62728", "v"),
     "lm-from-linear-best": Style("#1f77b4", "o"),
     "lm-gps": Style("#2ca02c", "s"),
+    # linear-back-end variants of the ablations and knobs (blues, purples, browns; never
+    # LM's green)
+    "delta-req": Style("#1f77b4", "o"),
+    "delta-req-noadj": Style("#9467bd", "D", "--"),
+    "f-max": Style("#1f77b4", "o"),
+    "mode": Style("#1f77b4", "o"),
+    "triangles": Style("#1f77b4", "o"),
+    "absolute": Style("#17becf", "P", "-."),
+    "paper-eps": Style("#d62728", "v"),
+    "best-paperform-eps": Style("#1f77b4", "o"),
+    "best-p-thres": Style("#1f77b4", "o"),
+    "removal-k": Style("#1f77b4", "o"),
+    "removal-thres1": Style("#1f77b4", "o"),
+    "removal-thres2": Style("#9467bd", "D", "--"),
+    "best-form": Style("#1f77b4", "o"),
+    "best-variance": Style("#9467bd", "D"),
+    "best-scale": Style("#8c564b", "^"),
+    "best-rotation": Style("#e377c2", "<"),
+    "best-refinement": Style("#17becf", "P"),
+    "best-L100-paper": Style("#8c564b", "s", ":"),
+    "best-L100-propagated": Style("#9467bd", "D", ":"),
 }
 
 _PALETTE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d",

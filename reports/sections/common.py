@@ -157,17 +157,24 @@ def parameter_figures(ctx: Context, sec: Section, rows: pd.DataFrame, swept: Seq
         data = ok.assign(**{col: numeric})
         series = "method_base" if col.startswith("set.") else "method"
         for gbase, g in data.groupby("graph_base", sort=False):
-            if g[col].nunique() < 2:
+            swept_rows = g[g[col].notna()]
+            if swept_rows[col].nunique() < 2:
                 continue
-            positive = bool((g[col] > 0).all())
-            spread = float(g[col].max() / max(g[col][g[col] > 0].min(), 1e-300)) if positive else 1
+            refs = g[g[col].isna()] if col.startswith("set.") else None
+            values = swept_rows[col]
+            positive = values[values > 0]
+            spread = float(values.max() / positive.min()) if len(positive) else 1.0
             key = col.split(".", 1)[1]
             paths = figures.metric_vs_parameter(
-                g, col, metric.key, series, parameter_label(col), metric.title,
+                swept_rows, col, metric.key, series, parameter_label(col), metric.title,
                 ctx.figures, ctx.name(f"{stem}-{gbase}-{key}"), title=f"{gbase}",
-                logx=positive and spread >= 30, logy=metric.key in ("ate_rmse", "f_ratio"))
+                logx=bool((values > 0).all()) and spread >= 30,
+                logy=metric.key in ("ate_rmse", "f_ratio", "opt_ate_rmse"),
+                references=refs if refs is not None and len(refs) else None,
+                symlogx=bool((values == 0).any()) and spread >= 30)
             add_figure(sec, paths, f"{metric.title} against {parameter_label(col)} on {gbase} "
-                       f"(median and inter-quartile range over seeds)")
+                       f"(median and inter-quartile range over seeds; dashed: methods without "
+                       f"the parameter, their median)")
 
 
 def trajectory_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,

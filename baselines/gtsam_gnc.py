@@ -31,6 +31,7 @@ from baselines.gtsam_optim import (
     estimate_from,
     lm_params,
 )
+from linslam.config import check_fields
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
 from linslam.outliers import detection_diagnostics, solve_with_removal
@@ -57,6 +58,17 @@ class GncConfig(LMConfig):
     (`graph.kinds()`: the labels, else consecutive poses)."""
     outlier_weight: float = 0.5
     """Edges whose final weight is below this are reported as outliers in diagnostics."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_fields(
+            self,
+            open_unit=("inlier_probability",),
+            counts=("gnc_max_iterations",),
+            above_one=("mu_step",),
+            non_negative=("gnc_relative_cost_tol", "weights_tol"),
+            closed_unit=("outlier_weight",),
+        )
 
 
 def solve_gnc(

@@ -525,7 +525,7 @@ def best_known_optimum(
     opt = compute_optimum(objective, config)
     try:
         write_cache(opt, objective, json_path, g2o_path)
-    except OSError as err:
+    except (OSError, InputError) as err:  # atomic_write reports OS errors as InputError
         warnings.warn(f"could not cache the best-known optimum in {folder}: {err}",
                       stacklevel=2)
     return opt

@@ -66,8 +66,11 @@ def _lookup(known: np.ndarray, wanted: np.ndarray, source: str, of: str) -> np.n
     pos = np.clip(np.searchsorted(known[order], wanted), 0, len(known) - 1)
     found = known[order][pos] == wanted
     if not found.all():
+        from linslam.io import line_of_id
+
         bad = int(wanted[np.flatnonzero(~found)[0]])
-        raise InputError(f"has no pose {bad} (a pose of {of})", source=source)
+        raise InputError(f"names pose {bad}, which {source} does not have", source=of,
+                         line=line_of_id(of, bad))
     return order[pos]
 
 

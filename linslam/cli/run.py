@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from linslam.errors import InputError
+from linslam.cli._common import positive_int
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="results directory (resumable)")
     p.add_argument("--quick", action="store_true",
                    help="run the [quick] variant (its trials hash apart from the full ones)")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=positive_int, default=1,
                    help="parallel trials in a local process pool (default 1); BLAS is pinned to "
                         "one thread per worker")
     p.add_argument("--scheduler", help="run the trials on this dask.distributed scheduler "
@@ -40,8 +40,6 @@ def run(args: argparse.Namespace) -> int:
     from experiments.runner import run_experiment
     from experiments.spec import load_spec
 
-    if args.jobs < 1:
-        raise InputError(f"--jobs {args.jobs}: expected at least 1")
     spec = load_spec(args.config, quick=args.quick)
     progress = not args.no_progress and sys.stderr.isatty()
     result = run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,

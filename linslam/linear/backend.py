@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.config import to_dict
 from linslam.cost import graph_cost
-from linslam.errors import SolverError
+from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
@@ -89,10 +89,12 @@ class AnchoredSolution:
 
 
 def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
-    """The pose whose frame fixes the gauge; `SolverError` when out of range."""
+    """The pose whose frame fixes the gauge; `SolverInputError` when out of range."""
     a = graph.anchor if config.anchor is None else int(config.anchor)
     if not 0 <= a < graph.n_poses:
-        raise SolverError(f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})")
+        raise SolverInputError(
+            f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})"
+        )
     return a
 
 
@@ -263,7 +265,8 @@ def solve_virtual(
         sol = solve_free(system, config.solver)
     else:
         sol = solve_anchored(
-            system, anchor, config.axis_length, config.solver, config.ordering, (graph.i, graph.j)
+            system, anchor, config.axis_length, config.solver, config.ordering,
+            (graph.i, graph.j),
         )
     return VirtualStage(config, anchor, system, sol, build_s, gps, calibration, gps_s)
 
@@ -339,21 +342,20 @@ def finish_linear(
         message += "; " + gps.summary()
     if config.position_refinement in ("linear", "gauss-newton"):
         positions = refine_positions_linear(
-            graph, theta, fixed_anchor, positions[anchor], config.solver, config.ordering,
-            extra=rows,
+            graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows,
+            ordering=config.ordering,
         )
     poses = se2.from_complex(positions, np.exp(1j * theta))
     if config.position_refinement == "gauss-newton":
         alphas: list[float] = []
-        before = after = graph_cost(graph, poses)
+        before: float | None = None
+        after: float | None = None
         for _ in range(config.gauss_newton_steps):
-            # with GPS rows the objective includes them: let the step evaluate its own start
-            poses, before_k, after, alpha = gauss_newton_step(
-                graph, poses, fixed_anchor, config.solver, ordering=config.ordering,
-                extra=rows, cost_before=after if rows is None else None,
+            poses, cost_in, after, alpha = gauss_newton_step(
+                graph, poses, fixed_anchor, config.solver, extra=rows,
+                ordering=config.ordering, cost_before=after,
             )
-            if not alphas:
-                before = before_k
+            before = cost_in if before is None else before
             alphas.append(alpha)
             if alpha == 0:  # no step lowered the cost: the next would start from the same point
                 break

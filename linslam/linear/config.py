@@ -10,6 +10,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal, get_args
 
+from linslam.config import check_fields
 from linslam.outliers.knobs import OutlierKnobs
 
 EquationForm = Literal["paper", "division_free"]
@@ -22,6 +23,12 @@ OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
 GpsWeighting = Literal["paper", "per-fix"]
 GpsProjection = Literal["local", "utm"]
+
+
+MAX_AXIS_LENGTH = 1e12
+"""Largest axis_length accepted. The equations carry a translation t only within the rounding
+of z = t + L r (about 1e-16 L), so at L = 1e12 translations below 1e-4 units are already
+lost, and far larger L overflow (L^2 in the scale polynomial)."""
 
 
 @dataclass(frozen=True)
@@ -157,10 +164,11 @@ class LinearConfig(OutlierKnobs):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.axis_length > 0:
-            raise ValueError(f"axis_length must be > 0, got {self.axis_length!r}")
-        if not self.eps_thres >= 0:
-            raise ValueError(f"eps_thres must be >= 0, got {self.eps_thres!r}")
+        check_fields(self, positive=("axis_length",), non_negative=("eps_thres",))
+        if self.axis_length > MAX_AXIS_LENGTH:
+            raise ValueError(
+                f"axis_length must be at most {MAX_AXIS_LENGTH:g}, got {self.axis_length!r}"
+            )
         if not (isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 1):
             raise ValueError(f"gauss_newton_steps must be an integer >= 1, got "
                              f"{self.gauss_newton_steps!r}")
@@ -216,16 +224,17 @@ def best_preset() -> LinearConfig:
     "paper" clearly once a Gauss-Newton step follows (1.069 against 1.19).
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (one process,
-    medians, BLAS pinned to one thread, a 2-core machine shared with other jobs at load ~16,
-    so noisy): `python -m experiments.bench --variants` (5 rounds): this preset 1.91 / 2.14 /
-    2.09x, "linear" only 1.04 / 1.08 / 1.09x, two steps 1.86 / 2.09 / 2.33x; a separate
-    interleaved run of the candidates alone (7 rounds): this preset 2.41 / 2.43 / 2.46x,
-    "linear" 1.67 / 1.29 / 1.29x, two steps 3.34 / 2.75 / 3.28x. A second step costs one more
-    3n Gauss-Newton factorization, so it is structurally 35-50 % dearer than one; the first
-    bench's tie is noise. Strictly, only "linear" stays within 2x; one Gauss-Newton step
-    exceeds the budget by 0-25 % depending on the run, and we chose it over "linear", whose
-    f/f* is 5-19 % worse on the real files and whose ATE is worse than LAGO's on intel and
-    city10000. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
+    medians, BLAS pinned to one thread, on a 2-core machine shared with other jobs at load
+    15-17, so noisy), in three runs: this preset 1.91 / 2.14 / 2.09x, 2.41 / 2.43 / 2.46x and
+    2.62 / 2.50 / 2.96x (the committed experiments/bench_baseline.json); "linear" only 1.04 /
+    1.08 / 1.09x, 1.67 / 1.29 / 1.29x and 0.91 / 1.04 / 1.28x; two steps 3.34 / 2.75 / 3.28x
+    in the interleaved run of the candidates alone (the bench runs put it at 1.9-3.3x, below
+    one step on some graphs: noise; a second step costs one more 3n factorization). Strictly,
+    only "linear" stays within 2x; one Gauss-Newton step exceeds the budget by 0-50 %
+    depending on the run. We chose it over "linear", whose f/f* is 5-19 % worse on the real
+    files and whose ATE against the optimum is worse than LAGO's on intel and city10000 (0.053
+    and 0.20 m against 0.017 and 0.0047 m): the budget is the rule's, the deviation is
+    reported. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
     `position_refinement=linear` to keep the budget strictly.
 
     The earlier preset (L = 30, the paper's scalar variance) was metres off on manhattan.g2o

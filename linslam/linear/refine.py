@@ -15,15 +15,15 @@ with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(
 (the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective
 decreases (one linearisation and one solve either way; cost evaluations are cheap). Both
-assemble their normal matrices from per-edge blocks (`edge_normal_blocks`). Without GPS rows
-they are scattered into the graph's cached `structure.BlockPattern`: the anchor's block is never
-formed, the unknowns are already in the graph's fill-reducing node order, and CHOLMOD's symbolic
-analysis of the pattern is reused across calls (`solve_edge_system`).
+assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scattered into the
+graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
+already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
+pattern is reused across calls (`solve_edge_system`).
 
 Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
-added to the normal equations and, for the Gauss-Newton step, to the objective; with an
+added to the normal equations (then the pattern is the edges' plus the rows', factored with a
+pattern-keyed symbolic analysis) and, for the Gauss-Newton step, to the objective; with an
 absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothing held fixed).
-With rows the system is assembled with one vectorised COO construction (`assemble_normal`).
 """
 
 from __future__ import annotations
@@ -106,22 +106,28 @@ def solve_edge_system(
     Aj: FloatArray,
     weight: FloatArray,
     residual: FloatArray,
-    fixed: int,
+    fixed: int | None,
     solver: Solver = "auto",
     ordering: Ordering = "auto",
     what: str = "system",
+    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
 ) -> FloatArray:
     """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
     ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s unknowns held at zero, assembled directly
-    into the reduced, fill-reducing-ordered pattern of the graph (cached)."""
+    into the reduced, fill-reducing-ordered pattern of the graph (cached). `fixed` None holds
+    nothing; `extra_normal` = (dH, dg), node-major (n k), is added (GPS rows)."""
     k = Ai.shape[2]
     backend = resolve_solver(solver)
-    pattern = block_pattern(i, j, n, k, fixed, ordering if backend == "cholmod" else "natural")
+    fixed_node = -1 if fixed is None else fixed
+    order = ordering if backend == "cholmod" else "natural"
+    pattern = block_pattern(i, j, n, k, fixed_node, order)
     H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
     g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
-    fact = factorize(
-        H, backend, what, preordered=backend == "cholmod", pattern_key=pattern.key
-    )
+    key: bytes | None = pattern.key
+    if extra_normal is not None:
+        dH, dg = extra_normal
+        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
     return np.asarray(pattern.expand(-fact.solve(pattern.gather(g))), dtype=np.float64)
 
 
@@ -145,8 +151,8 @@ def refine_positions_linear(
     anchor: int | None,
     anchor_position: complex,
     solver: Solver = "auto",
-    ordering: Ordering = "auto",
     extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
 ) -> ComplexArray:
     """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
     `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
@@ -161,16 +167,13 @@ def refine_positions_linear(
     # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
     # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
     c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
-    if extra is None and anchor is not None:
-        step = solve_edge_system(
-            graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement"
-        )
-    else:
-        H, g = assemble_normal(graph.i, graph.j, -M, M, I_tt, c, n)
-        if extra is not None:
-            dH, dg = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
-            H, g = H + dH, g + dg
-        step = solve_fixed(H, g, 2, anchor, solver, "position refinement")
+    extra_normal = None
+    if extra is not None:
+        extra_normal = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
+    step = solve_edge_system(
+        graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement",
+        extra_normal,
+    )
     return anchor_position + step[0::2] + 1j * step[1::2]
 
 
@@ -179,25 +182,19 @@ def gauss_newton_delta(
     poses: FloatArray,
     anchor: int | None,
     solver: Solver = "auto",
-    ordering: Ordering = "auto",
     extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
     e = edge_residuals(graph, poses)
     T_ij = se2.between(poses[graph.i], poses[graph.j])
     Jinv = right_jacobian_inverse(e)
     Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
-    if extra is None and anchor is not None:
-        step = solve_edge_system(
-            graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
-            ordering, "Gauss-Newton step",
-        )
-        return step.reshape(-1, 3)
-    H, g = assemble_normal(graph.i, graph.j, Ai, Jinv, graph.information, e, graph.n_poses)
-    if extra is not None:
-        dH, dg = extra.pose_normal(poses)
-        H, g = H + dH, g + dg
-    return solve_fixed(H, g, 3, anchor, solver, "Gauss-Newton step").reshape(-1, 3)
+    step = solve_edge_system(
+        graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
+        ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
+    )
+    return step.reshape(-1, 3)
 
 
 def gauss_newton_step(
@@ -206,8 +203,8 @@ def gauss_newton_step(
     anchor: int | None,
     solver: Solver = "auto",
     halvings: int = 10,
-    ordering: Ordering = "auto",
     extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
     cost_before: float | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
@@ -217,7 +214,7 @@ def gauss_newton_step(
     poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
     when the caller has it.
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver, ordering, extra)
+    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
 
     def cost(T: FloatArray) -> float:
         c = graph_cost(graph, T)

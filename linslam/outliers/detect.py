@@ -19,11 +19,24 @@ of support. The removal never disconnects the graph: removed edges that join two
 the kept graph are put back (`n_restored`). With `outlier_iterate` the test is repeated with
 only the kept edges as support until the kept set stops changing (at most `MAX_PASSES`).
 
-Defaults, measured (manhattan generator default size, 3500 poses, 5 % and 10 % false loop
-closures of each Vertigo policy, seeds 0-4; `/tmp` script in the issue report): see the report
-for the full table. `outlier_unsupported="drop"` because false closures between unrelated
-places have no short path beside them; `min_support=1` and `iqr_floor=3` because a single
-alternative already separates gross outliers from noise with a floor of 3 sigma.
+Defaults, measured on the manhattan generator at its default size (3500 poses, about 2500
+loop closures), 5 % and 10 % false loop closures of each Vertigo policy, seeds 0-4, 40 graphs
+(precision / recall of the removal, pooled):
+
+    policy        default (length 5, drop, iterate)   length 4      length 5, keep
+    random        0.45 / 1.00                         0.27 / 1.00   1.00 / 0.02
+    local         0.45 / 0.99                         0.27 / 1.00   0.95 / 0.23
+    group         0.17 / 0.28                         0.10 / 0.31   0.39 / 0.09
+    local-group   0.17 / 0.29                         0.11 / 0.34   0.37 / 0.14
+
+Precision is bounded by support, not by the fences: a random false closure lies on no short
+cycle, and neither do the genuine closures without a cycle of at most `outlier_max_length`
+edges (18 % of them at 4, 4 % at 5), so "drop" removes both and "keep" neither.
+(`min_support` 2 and no iteration were worse in the same sweep.) Verified
+edges are decided well: with the propagated-noise floor almost no supported genuine edge is
+flagged. Group outliers (a + k, b + k) with one shared false transform support each other
+through the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them; that
+is a limit of the method, not of its knobs.
 """
 
 from __future__ import annotations
@@ -44,10 +57,12 @@ from linslam.outliers.knobs import OutlierKnobs
 from linslam.outliers.paths import (
     Alternatives,
     alternatives,
+    concatenate,
     covariances,
     group_rank,
     measurement_covariance,
     odometry_mask,
+    subset,
     sym6,
 )
 from linslam.types import BoolArray, FloatArray, IntArray
@@ -227,6 +242,36 @@ def _restore_bridges(graph: PoseGraph, kept: BoolArray) -> tuple[BoolArray, int]
         restored += int(bridge.sum())
 
 
+def _alternatives(
+    graph: PoseGraph,
+    support: BoolArray,
+    previous: BoolArray,
+    alt: Alternatives | None,
+    prior: FloatArray,
+    knobs: OutlierKnobs,
+) -> Alternatives:
+    """The alternatives on `support`; when it only lost edges since the previous pass, only the
+    edges whose selected paths used a lost edge are enumerated again (the others keep their
+    best paths: losing candidates they did not select cannot change their selection). That
+    fails only where a lost edge lets another half-edge into a capped row (a node of degree
+    above `outlier_max_degree`), so then everything is enumerated again."""
+    args = (prior, knobs.outlier_max_paths, knobs.outlier_max_degree, knobs.outlier_max_length)
+    if alt is None or np.any(support & ~previous):
+        return alternatives(graph, support, *args)
+    lost = previous & ~support
+    degree = np.bincount(
+        np.r_[graph.i[previous], graph.j[previous]], minlength=graph.n_poses
+    )
+    ends = np.r_[graph.i[lost], graph.j[lost]]
+    if np.any(degree[ends] > knobs.outlier_max_degree):
+        return alternatives(graph, support, *args)
+    used = alt.path >= 0
+    hit = (used & lost[np.where(used, alt.path, 0)]).any(axis=1)
+    affected = np.unique(alt.edge[hit])
+    fresh = alternatives(graph, support, *args, query=affected)
+    return concatenate([subset(alt, ~np.isin(alt.edge, affected)), fresh])
+
+
 def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> OutlierResult:
     """Run the removal on `graph` (module docstring); `knobs` defaults to `OutlierKnobs()`."""
     knobs = knobs or OutlierKnobs()
@@ -236,16 +281,11 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
     odometry = odometry_mask(graph)
     support = np.ones(m, dtype=bool)
     passes = 0
+    alt: Alternatives | None = None
+    previous = support
     while True:
         passes += 1
-        alt = alternatives(
-            graph,
-            support,
-            prior,
-            knobs.outlier_max_paths,
-            knobs.outlier_max_degree,
-            knobs.outlier_max_length,
-        )
+        alt = _alternatives(graph, support, previous, alt, prior, knobs)
         fences = iqr_fences(graph, alt, knobs.outlier_iqr_k, knobs.outlier_iqr_floor)
         unsupported = fences.support < knobs.outlier_min_support
         with np.errstate(invalid="ignore"):
@@ -256,7 +296,7 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
         kept = ~rejected
         if not knobs.outlier_iterate or passes >= MAX_PASSES or np.array_equal(kept, support):
             break
-        support = kept
+        previous, support = support, kept
     kept, restored = _restore_bridges(graph, kept)
     removed = np.flatnonzero(~kept)
     precision, recall = detection_scores(graph, removed)

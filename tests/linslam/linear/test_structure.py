@@ -117,11 +117,11 @@ def test_refine_and_gauss_newton_agree_across_orderings_and_with_scipy(ordering)
     rng = np.random.default_rng(8)
     theta = g.truth[:, 2] + rng.normal(0, 0.02, g.n_poses)
     p_ref = refine_positions_linear(g, theta, 2, 0j, "scipy")
-    p = refine_positions_linear(g, theta, 2, 0j, "cholmod", ordering)
+    p = refine_positions_linear(g, theta, 2, 0j, "cholmod", ordering=ordering)
     assert np.allclose(p, p_ref, atol=1e-10)
     poses = se2.from_complex(p, np.exp(1j * theta))
     d_ref = gauss_newton_delta(g, poses, 2, "scipy")
-    d = gauss_newton_delta(g, poses, 2, "cholmod", ordering)
+    d = gauss_newton_delta(g, poses, 2, "cholmod", ordering=ordering)
     assert np.allclose(d, d_ref, atol=1e-10)
     assert np.abs(edge_residuals(g, poses)).max() > 0  # a real step, not a zero one
 

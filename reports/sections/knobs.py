@@ -92,7 +92,8 @@ def build(ctx: Context) -> Section:
                  and prows[col].astype(str).nunique() > 1 and col != "set.axis_length"]
         metric = OPT_ATE if _has(prows, "opt_ate_rmse") else ATE
         parameter_figures(c, sec, prows, swept, metric, "param")
-        if "set.axis_length" in prows and prows["set.axis_length"].nunique() > 1:
+        if "set.axis_length" in prows and (  # a variant swept over L, not presets with one L each
+                prows.groupby("method_base")["set.axis_length"].nunique().max() > 1):
             axis_analysis(c, sec, prows)
         fails = failures_block(prows)
         if fails:

@@ -15,7 +15,7 @@ from linslam.outliers.knobs import OutlierKnobs
 
 EquationForm = Literal["paper", "division_free"]
 EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
-ScaleTerms = Literal["J1+J2", "J1", "J2"]
+ScaleTerms = Literal["J1+J2", "J1", "J2", "none"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 SolverName = Literal["auto", "cholmod", "scipy"]
@@ -62,7 +62,8 @@ class LinearConfig(OutlierKnobs):
 
     scale_terms: ScaleTerms = "J1+J2"
     """Which terms of Procedure 7's J(rho) fix the map scale rho: J1 (virtual axes of length L),
-    J2 (edge lengths |t_ij|) or both (the paper)."""
+    J2 (edge lengths |t_ij|) or both (the paper); "none" keeps rho = 1, the anchor frame's
+    own scale (beyond the paper: the control against which J's scale recovery is measured)."""
 
     rotation: RotationMethod = "svd"
     """How each frame's rotation is recovered. "svd": Procedure 9, registration of the
@@ -235,6 +236,11 @@ def best_preset() -> LinearConfig:
     and 0.20 m against 0.017 and 0.0047 m): the budget is the rule's, the deviation is
     reported. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
     `position_refinement=linear` to keep the budget strictly.
+
+    The earlier preset (L = 30, the paper's scalar variance) was metres off on manhattan.g2o
+    (1.14 m against 0.005 m with L >= 100 and propagated variances); the `knobs` experiment
+    explains why (near-coincident loop closures with near-singular translation information) and
+    reproduces it on the `resimulate:manhattan` family.
     """
     return LinearConfig(
         axis_length=300.0,

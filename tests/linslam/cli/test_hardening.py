@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linslam import se2
 from linslam.cli import build_parser, main
 from linslam.graph import PoseGraph
 from linslam.io import read_g2o, write_g2o, write_gps_csv, write_trajectory_csv
+from tests.linslam.cli.test_cli import small_graph
 
 EXE = Path(sys.executable).parent / "linslam"
 
@@ -56,15 +56,8 @@ def strict_json(text: str) -> dict:
 
 
 def loop_graph(n: int = 30, seed: int = 0, ids: np.ndarray | None = None) -> PoseGraph:
-    """A noisy circle with odometry and three loop closures."""
-    rng = np.random.default_rng(seed)
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    truth = np.column_stack([5 * np.cos(t), 5 * np.sin(t), se2.wrap_angle(t + np.pi / 2)])
-    i = np.r_[np.arange(n - 1), [0, 5, 10]]
-    j = np.r_[np.arange(1, n), [n - 1, n - 5, 20]]
-    z = se2.compose(se2.between(truth[i], truth[j]), rng.normal(scale=0.01, size=(len(i), 3)))
-    info = np.tile(np.diag([1e4, 1e4, 1e4]), (len(i), 1, 1))
-    return PoseGraph(n, i, j, z, info, initial=truth, vertex_ids=ids)
+    """A noisy circle with odometry and three loop closures (test_cli's `small_graph`)."""
+    return small_graph(n, seed)[0].replace(vertex_ids=ids)
 
 
 def graph_file(tmp_path: Path, graph: PoseGraph | None = None, name: str = "g.g2o") -> Path:

@@ -209,3 +209,28 @@ def trajectory_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,
         add_figure(sec, paths, f"Trajectories on {graph} (seed {seed}): the {what} (grey, "
                    "labelled truth) and each method's estimate after SE(2) alignment to it")
         return
+
+
+MEMORY_CAPTION = ("peak resident memory of each trial's fresh process above its level after "
+                  "imports, against poses (log-log), slope per method; a method whose peak never "
+                  "rose above that level (0 MB) has no points")
+
+
+def time_and_memory_against_poses(
+    ctx: Context, sec: Section, ok: pd.DataFrame, stem: str, title: str, time_caption: str
+) -> tuple[dict[str, float], dict[str, float]]:
+    """The median total time against poses (log-log, slopes) and, where the rows have it, the
+    peak memory above start against poses; returns the time and memory slopes per method."""
+    paths, time_slopes = figures.time_vs_poses(ok, "total_s", "total time [s]", ctx.figures,
+                                               ctx.name(f"{stem}time"),
+                                               title=f"{title}time against poses")
+    add_figure(sec, paths, time_caption)
+    memory = pd.to_numeric(ok.get("rss_growth_mb"), errors="coerce")
+    if memory is None or not memory.notna().any():
+        return time_slopes, {}
+    paths, memory_slopes = figures.time_vs_poses(ok, "rss_growth_mb", "memory above start [MB]",
+                                                 ctx.figures, ctx.name(f"{stem}memory"),
+                                                 title=f"{title}memory against poses")
+    caption = f"{title}median {MEMORY_CAPTION}" if title else f"Median {MEMORY_CAPTION}"
+    add_figure(sec, paths, caption)
+    return time_slopes, memory_slopes

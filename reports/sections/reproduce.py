@@ -23,6 +23,7 @@ from reports.sections.common import (
     add_figure,
     failures_block,
     main_table,
+    time_and_memory_against_poses,
     trajectory_figure,
 )
 
@@ -84,18 +85,8 @@ def _c2(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
                "level after imports; timed trials only) against poses.",
                keys=("poses", "method"), columns=(TOTAL_MS, RSS, ATE))
     ok = ok_rows(rows)
-    paths, _ = figures.time_vs_poses(ok, "total_s", "total time [s]", ctx.figures,
-                                     ctx.name("c2-time"), title="C2: time against poses")
-    add_figure(sec, paths, "C2: median total time against poses (log-log), least-squares "
-               "slope per method in the legend")
-    if "rss_growth_mb" in ok and pd.to_numeric(ok["rss_growth_mb"], errors="coerce").notna().any():
-        paths, _ = figures.time_vs_poses(ok, "rss_growth_mb", "memory above start [MB]",
-                                         ctx.figures, ctx.name("c2-memory"),
-                                         title="C2: memory against poses")
-        add_figure(sec, paths, "C2: median peak resident memory of the trial's fresh process "
-                   "above its level after imports, against poses (log-log), slope per method; a "
-                   "method whose "
-                   "peak never rose above that level (0 MB) has no points")
+    time_and_memory_against_poses(ctx, sec, ok, "c2-", "C2: ", "C2: median total time against "
+                                  "poses (log-log), least-squares slope per method in the legend")
     s = slopes(ok, "total_s")
     sec.blocks.append("Time slopes: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()
                                                    if np.isfinite(v)) + ".")

@@ -27,6 +27,7 @@ from reports.sections.common import (
     failures_block,
     main_table,
     parameter_figures,
+    time_and_memory_against_poses,
     trajectory_figure,
 )
 from reports.tables import Column, aggregate
@@ -130,21 +131,9 @@ def scaling(ctx: Context) -> Section:
         main_table(c, s, rows, "table", "Time and memory (peak resident memory above the "
                    "process's level after imports) against poses.",
                    keys=("poses", "method"), columns=(TOTAL_MS, SOLVE_MS, RSS, ATE))
-        paths, sl = figures.time_vs_poses(ok, "total_s", "total time [s]", c.figures,
-                                          c.name("time"), title="time against poses")
-        add_figure(s, paths, "Median total time against poses (log-log); least-squares slope "
-                   "of log time on log poses per method in the legend")
-        memory = pd.to_numeric(ok.get("rss_growth_mb"), errors="coerce")
-        if memory is not None and memory.notna().any():
-            paths, ml = figures.time_vs_poses(ok, "rss_growth_mb", "memory above start [MB]",
-                                              c.figures, c.name("memory"),
-                                              title="memory against poses")
-            add_figure(s, paths, "Median peak resident memory of each trial's fresh process "
-                       "above its level after imports, against poses (log-log), slopes; a "
-                       "method whose "
-                       "peak never rose above that level (0 MB) has no points")
-        else:
-            ml = {}
+        sl, ml = time_and_memory_against_poses(
+            c, s, ok, "", "", "Median total time against poses (log-log); least-squares slope "
+            "of log time on log poses per method in the legend")
         lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]
         for m in sl:
             largest = ok[ok["method"] == m]["poses"].max()

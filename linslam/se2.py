@@ -207,3 +207,16 @@ def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, F
     H_i[..., 0, 2] = t[..., 1]
     H_i[..., 1, 2] = -t[..., 0]
     return H_i, H_j
+
+
+def residual_jacobians(
+    T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(e, J_i, J_j) of the edge residual e = Log(z^-1 T_i^-1 T_j), each Jacobian (m, 3, 3)
+    with respect to right perturbations T <- T Exp(xi) (GTSAM's BetweenFactorPose2):
+    de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1)."""
+    T_ij = between(T_w_i, T_w_j)
+    e = log(between(z, T_ij))
+    J_j = right_jacobian_inverse(e)
+    J_i = -J_j @ adjoint(inverse(T_ij))
+    return e, J_i, J_j

@@ -34,14 +34,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from linslam import se2
-from linslam.cost import edge_residuals, graph_cost
+from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
 from linslam.linear.structure import Ordering, block_pattern
-from linslam.se2 import (
-    right_jacobian,  # noqa: F401  (re-exported; it lived here before)
-    right_jacobian_inverse,
-)
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -186,12 +182,9 @@ def gauss_newton_delta(
     ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
-    e = edge_residuals(graph, poses)
-    T_ij = se2.between(poses[graph.i], poses[graph.j])
-    Jinv = right_jacobian_inverse(e)
-    Ai = -Jinv @ se2.adjoint(se2.inverse(T_ij))
+    e, Ai, Aj = se2.residual_jacobians(poses[graph.i], poses[graph.j], graph.measurement)
     step = solve_edge_system(
-        graph.i, graph.j, graph.n_poses, Ai, Jinv, graph.information, e, anchor, solver,
+        graph.i, graph.j, graph.n_poses, Ai, Aj, graph.information, e, anchor, solver,
         ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
     )
     return step.reshape(-1, 3)

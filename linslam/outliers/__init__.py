@@ -8,10 +8,14 @@ the kept-edge mask, per-edge support counts and fence distances, and precision a
 the graph has labels; `solve_with_removal` runs it in front of a back-end (`linear-*` and
 `gtsam-lm` and its robust variants do so with `--set outlier_removal=true`).
 
-Where it cannot work: it verifies an edge only by its neighbourhood, so a group of mutually
+A loop closure with no short path beside it (a false closure between unrelated places, or a
+genuine closure of a long loop) is tested instead against the estimate of the verified graph,
+by a chi-square test with the relative pose's marginal covariance (`verify`, beyond the paper;
+`outlier_unsupported="verify"`, the default).
+
+Where it cannot work: it verifies an edge by its neighbourhood, so a group of mutually
 consistent false closures (Vertigo's `group` policies, a stretch mistaken for another) supports
-itself and is kept, and a false closure with no short path beside it can only be dropped
-unverified (`outlier_unsupported="drop"`), together with genuine unsupported closures.
+itself, is kept, and bends the estimate the unsupported closures are then tested against.
 """
 
 from linslam.outliers.detect import (
@@ -27,6 +31,7 @@ from linslam.outliers.detect import (
 )
 from linslam.outliers.knobs import OutlierKnobs, UnsupportedPolicy, validate_outlier_knobs
 from linslam.outliers.paths import Alternatives, alternatives, odometry_mask
+from linslam.outliers.verify import Verification, relative_covariances, verify_unsupported
 
 __all__ = [
     "MAX_PASSES",
@@ -35,13 +40,16 @@ __all__ = [
     "OutlierKnobs",
     "OutlierResult",
     "UnsupportedPolicy",
+    "Verification",
     "alternatives",
     "detection_diagnostics",
     "detection_scores",
     "iqr_fences",
     "odometry_mask",
     "prior_probabilities",
+    "relative_covariances",
     "remove_outliers",
     "solve_with_removal",
     "validate_outlier_knobs",
+    "verify_unsupported",
 ]

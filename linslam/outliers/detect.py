@@ -13,30 +13,39 @@ outlier would widen its own fence and never be flagged. And the IQR floor (beyon
 with one or two nearly equal alternatives the IQR collapses to zero, and on a noise-free
 graph rounding alone would flag edges.
 
-An edge with fewer than `outlier_min_support` alternatives cannot be verified; it follows
-`outlier_unsupported` ("keep" or "drop"), except odometry (|i - j| = 1), never dropped for lack
-of support. The removal never disconnects the graph: removed edges that join two components of
-the kept graph are put back (`n_restored`). With `outlier_iterate` the test is repeated with
-only the kept edges as support until the kept set stops changing (at most `MAX_PASSES`).
+An edge with fewer than `outlier_min_support` alternatives cannot be verified here; it follows
+`outlier_unsupported`: "keep", "drop", or "verify" (the default, beyond the paper): dropped
+from the support while the fences decide, then tested by a chi-square test against the
+estimate of the verified graph (`linslam.outliers.verify`). Odometry (|i - j| = 1) is never
+dropped for lack of support. The removal never disconnects the graph: removed edges that join
+two components of the kept graph are put back (`n_restored`, before the chi-square test, which
+needs a connected verified graph). With `outlier_iterate` the fence test is repeated with only
+the kept edges as support until the kept set stops changing (at most `MAX_PASSES`).
 
 Defaults, measured on the manhattan generator at its default size (3500 poses, about 2500
-loop closures), 5 % and 10 % false loop closures of each Vertigo policy, seeds 0-4, 40 graphs
-(precision / recall of the removal, pooled):
+loop closures) with 5 % / 10 % false loop closures of each Vertigo policy, seeds 0-4
+(precision / recall of the removal, pooled over the seeds; `outlier_max_length` 5, iterate):
 
-    policy        default (length 5, drop, iterate)   length 4      length 5, keep
-    random        0.45 / 1.00                         0.27 / 1.00   1.00 / 0.02
-    local         0.45 / 0.99                         0.27 / 1.00   0.95 / 0.23
-    group         0.17 / 0.28                         0.10 / 0.31   0.39 / 0.09
-    local-group   0.17 / 0.29                         0.11 / 0.34   0.37 / 0.14
+    policy        verify (default)             drop          keep
+    random        1.000 / 1.000, 1.000 / 0.999   0.45 / 1.00   1.00 / 0.02
+    local         1.000 / 0.998, 0.997 / 0.992   0.45 / 0.99   0.95 / 0.23
+    group         0.164 / 0.287, 0.231 / 0.282   0.17 / 0.28   0.39 / 0.09
+    local-group   0.222 / 0.281, 0.287 / 0.295   0.17 / 0.29   0.37 / 0.14
 
-Precision is bounded by support, not by the fences: a random false closure lies on no short
-cycle, and neither do the genuine closures without a cycle of at most `outlier_max_length`
-edges (18 % of them at 4, 4 % at 5), so "drop" removes both and "keep" neither.
-(`min_support` 2 and no iteration were worse in the same sweep.) Verified
-edges are decided well: with the propagated-noise floor almost no supported genuine edge is
-flagged. Group outliers (a + k, b + k) with one shared false transform support each other
-through the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them; that
-is a limit of the method, not of its knobs.
+("drop" and "keep" pooled over both ratios.) Under "drop" and "keep" precision is bounded by
+support, not by the fences: a random false closure lies on no short cycle, and neither do the
+genuine closures without a cycle of at most `outlier_max_length` edges (18 % of them at 4, 4 %
+at 5), so "drop" removes both and "keep" neither; "verify" tells them apart. With "verify" the
+length matters less for random and local outliers (length 4: 0.998-0.999 / 1.000; the paper's
+3: 1.000 / 0.998-0.999) but more for the time, because every unsupported closure costs three
+solves with the Gauss-Newton factor: on city10000 the whole step takes 0.80 s at length 5
+(17 closures tested), 1.07 s at 4 (153) and 5.1 s at 3 (1571). (`min_support` 2 and no
+iteration were worse in the "drop" sweep.) Verified edges are decided well: with the
+propagated-noise floor almost no supported genuine edge is flagged. Group outliers (a + k,
+b + k) with one shared false transform support each other through the 3-edge paths
+a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them, and once accepted they bend
+the estimate the unsupported closures are tested against; that is a limit of the method, not
+of its knobs.
 """
 
 from __future__ import annotations
@@ -65,6 +74,7 @@ from linslam.outliers.paths import (
     subset,
     sym6,
 )
+from linslam.outliers.verify import verify_unsupported
 from linslam.types import BoolArray, FloatArray, IntArray
 
 #: most passes of the iterated test (`outlier_iterate`)
@@ -170,6 +180,10 @@ class OutlierResult:
     """(m,) outside the fence in some component (supported edges only)."""
     unsupported: BoolArray
     """(m,) fewer than `outlier_min_support` alternatives."""
+    chi2: FloatArray
+    """(m,) with `outlier_unsupported="verify"`, the chi-square statistic of each tested
+    unsupported loop closure against the verified graph (`linslam.outliers.verify`); NaN for
+    the edges not tested."""
     prior: FloatArray
     """(m,) prior outlier probability p_ij."""
     passes: int
@@ -193,6 +207,8 @@ class OutlierResult:
             "outlier_removal_rejected": self.rejected.tolist(),
             "outlier_n_flagged": int(self.flagged.sum()),
             "outlier_n_unsupported": int(self.unsupported.sum()),
+            "outlier_n_chi2_tested": int(np.isfinite(self.chi2).sum()),
+            "outlier_chi2": self.chi2,
             "outlier_n_verified": int((~self.unsupported).sum()),
             "outlier_passes": self.passes,
             "outlier_n_restored": self.n_restored,
@@ -291,17 +307,24 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
         with np.errstate(invalid="ignore"):
             flagged = ~unsupported & np.any(fences.excess > 0, axis=1)
         rejected = flagged.copy()
-        if knobs.outlier_unsupported == "drop":
+        if knobs.outlier_unsupported != "keep":  # "verify" tests them after the passes
             rejected |= unsupported & ~odometry
         kept = ~rejected
         if not knobs.outlier_iterate or passes >= MAX_PASSES or np.array_equal(kept, support):
             break
         previous, support = support, kept
     kept, restored = _restore_bridges(graph, kept)
+    chi2 = np.full(m, np.nan)
+    if knobs.outlier_unsupported == "verify":
+        tested = np.flatnonzero(unsupported & ~odometry & ~kept)
+        if len(tested):
+            check = verify_unsupported(graph, kept, tested, knobs.outlier_verify_alpha)
+            chi2[tested] = check.chi2
+            kept[tested[check.accepted]] = True
     removed = np.flatnonzero(~kept)
     precision, recall = detection_scores(graph, removed)
     return OutlierResult(
-        kept, removed, fences, flagged, unsupported, prior, passes, restored,
+        kept, removed, fences, flagged, unsupported, chi2, prior, passes, restored,
         time.perf_counter() - t0, precision, recall,
     )
 

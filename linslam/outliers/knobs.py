@@ -14,7 +14,7 @@ from typing import Literal
 
 from linslam.errors import InputError
 
-UnsupportedPolicy = Literal["keep", "drop"]
+UnsupportedPolicy = Literal["keep", "drop", "verify"]
 
 
 @dataclass(frozen=True)
@@ -25,12 +25,19 @@ class OutlierKnobs:
     """Remove edges whose measurement disagrees with the same relative pose composed along
     other paths (paper section 6) before the back-end runs; the removed edges are listed in
     `diagnostics["rejected_edges"]` and the time is the phase `outlier_removal`."""
-    outlier_unsupported: UnsupportedPolicy = "drop"
+    outlier_unsupported: UnsupportedPolicy = "verify"
     """What happens to a non-odometry edge with fewer than `outlier_min_support` alternative
-    transforms: "keep" it (it cannot be verified) or "drop" it. Odometry edges (consecutive
-    poses, |i - j| = 1) are never dropped for lack of support. "drop" is the default because a
-    false loop closure between unrelated places has no short path beside it (on the measured
-    graphs "keep" leaves recall of random outliers at 0.01)."""
+    transforms: "keep" it (it cannot be verified), "drop" it, or "verify" it (beyond the
+    paper, `linslam.outliers.verify`): a chi-square test of its residual against the estimate
+    of the graph of verified edges, with the relative pose's marginal covariance. Odometry
+    edges (consecutive poses, |i - j| = 1) are never dropped for lack of support. "verify" is
+    the default: a false loop closure between unrelated places has no short path beside it,
+    and neither have some genuine ones, so "keep" leaves recall of random outliers at 0.02
+    and "drop" precision at 0.45 (figures in `linslam.outliers.detect`)."""
+    outlier_verify_alpha: float = 1e-4
+    """With `outlier_unsupported="verify"`: the test's false-rejection probability for a
+    genuine closure whose information is right; it is rejected above the (1 - alpha) quantile
+    of chi2(3) (1e-4: 21.1)."""
     outlier_iqr_k: float = 1.5
     """k of the IQR fence [Q1 - k IQR, Q3 + k IQR] per component (Tukey's 1.5)."""
     outlier_max_paths: int = 4
@@ -41,8 +48,11 @@ class OutlierKnobs:
     paths); 4 and 5 are beyond the paper. On the generator's Manhattan graphs 45 % of the
     genuine loop closures lie on no cycle of at most 3 edges, 18 % on none of at most 4 and
     4 % on none of at most 5, so longer paths verify more of them (random outliers, drop,
-    iterate: precision 0.08 at 3, 0.27 at 4, 0.45 at 5, recall 1.00). 5 is the default: on
-    city10000 the whole step takes 0.69 s (4: 0.32 s, 3 without iterating: 0.10 s)."""
+    iterate: precision 0.08 at 3, 0.27 at 4, 0.45 at 5, recall 1.00). With "verify" the
+    unsupported ones are tested instead, so precision on random outliers is 1.00 at every
+    length; 5 is the default because each tested closure costs three solves with the
+    Gauss-Newton factor: on city10000 the whole step takes 0.80 s at 5, 1.07 s at 4 and
+    5.1 s at 3."""
     outlier_min_support: int = 1
     """Fewest alternative transforms for the IQR test to decide an edge; with fewer the edge
     follows `outlier_unsupported`. 1: a single path already separates a gross outlier from
@@ -90,6 +100,8 @@ def validate_outlier_knobs(k: OutlierKnobs) -> None:
         raise InputError(f"outlier_iqr_k must be >= 0, got {k.outlier_iqr_k!r}")
     if k.outlier_max_paths < 1:
         raise InputError(f"outlier_max_paths must be >= 1, got {k.outlier_max_paths!r}")
+    if not 0 < k.outlier_verify_alpha < 1:
+        raise InputError(f"outlier_verify_alpha must be in (0, 1), got {k.outlier_verify_alpha!r}")
     if not 1 <= k.outlier_max_length <= 5:
         raise InputError(f"outlier_max_length must be in 1..5, got {k.outlier_max_length!r}")
     if k.outlier_min_support < 1:

@@ -190,3 +190,21 @@ def test_tangent_frame_is_the_first_order_retraction(A, d):
 def test_right_jacobian_inverse_is_the_inverse(xi):
     assert np.allclose(se2.right_jacobian_inverse(xi), np.linalg.inv(se2.right_jacobian(xi)),
                        atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(pose_batches(1), pose_batches(1), arrays(np.float64, (3,), elements=st.floats(-1, 1)))
+def test_residual_jacobians_match_finite_differences_of_right_perturbations(A, B, small):
+    # z near the true relative pose keeps the residual away from Log's cut at |theta| = pi
+    a, b = A[0], B[0]
+    z = se2.compose(se2.between(a, b), se2.exp(0.3 * small))
+
+    def residual(Ti, Tj):
+        return se2.log(se2.between(z, se2.between(Ti, Tj)))
+
+    e, J_i, J_j = se2.residual_jacobians(a[None], b[None], z[None])
+    assert np.allclose(e[0], residual(a, b))
+    num_i = numeric_jacobian(lambda d: residual(se2.compose(a, se2.exp(d)), b), np.zeros(3))
+    num_j = numeric_jacobian(lambda d: residual(a, se2.compose(b, se2.exp(d))), np.zeros(3))
+    assert np.allclose(J_i[0], num_i, atol=1e-5 * (1 + np.abs(num_i).max()))
+    assert np.allclose(J_j[0], num_j, atol=1e-5)

@@ -11,8 +11,8 @@ from linslam.linear.refine import (
     gauss_newton_delta,
     gauss_newton_step,
     refine_positions_linear,
-    right_jacobian,
 )
+from linslam.se2 import right_jacobian
 from tests.linslam.linear.builders import grid_with_loops, tree_with_chords
 
 

@@ -47,7 +47,7 @@ def plant(graph, edges, rng):
     return graph.replace(measurement=meas, kind=kind)
 
 
-@pytest.mark.parametrize("policy", ["keep", "drop"])
+@pytest.mark.parametrize("policy", ["keep", "drop", "verify"])
 def test_noise_free_graph_loses_no_edge(policy):
     graph = consecutive_closures(60, seed=0, noise=False)
     for L in (3, 5):
@@ -58,7 +58,7 @@ def test_noise_free_graph_loses_no_edge(policy):
         assert np.nanmax(res.fences.excess) <= 0
 
 
-@pytest.mark.parametrize("policy", ["keep", "drop"])
+@pytest.mark.parametrize("policy", ["keep", "drop", "verify"])
 def test_pure_odometry_chain_is_unverifiable_and_untouched(policy):
     rng = np.random.default_rng(1)
     truth = random_walk(30, rng)
@@ -99,9 +99,11 @@ def test_unsupported_loop_follows_the_policy_but_odometry_never_drops():
     graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
     keep = remove_outliers(graph, OutlierKnobs(outlier_unsupported="keep"))
     drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
+    verify = remove_outliers(graph, OutlierKnobs(outlier_unsupported="verify"))
     assert keep.kept.all()
     assert drop.rejected.tolist() == [39]
     assert drop.unsupported.all()
+    assert verify.kept.all() and np.flatnonzero(np.isfinite(verify.chi2)).tolist() == [39]
 
 
 def test_removal_never_disconnects_the_graph():

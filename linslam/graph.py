@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, shortest_path
 
 from linslam.errors import GraphError
 from linslam.types import BoolArray, FloatArray, IntArray
@@ -189,6 +189,35 @@ class PoseGraph:
     def anchor(self) -> int:
         """The pose a solver fixes by default: the first `FIX`ed pose, else pose 0."""
         return int(self.fixed[0]) if self.fixed is not None and len(self.fixed) else 0
+
+    def central_pose(self) -> int:
+        """A pose near the centre of the graph in hops (of the anchor's component), from five
+        O(n + m) breadth-first searches (cached): from the anchor to the farthest pose s_1,
+        then farthest-point sampling of s_2..s_4 (each the pose farthest from those chosen,
+        ties to the largest total distance; s_1 and s_2 nearly span the diameter, as in a
+        double sweep); the result minimises the largest distance to s_1..s_4 (ties: the
+        total). The middle of s_1-s_2 alone is not central on a grid: every pose of the
+        anti-diagonal is as far from two opposite corners."""
+        if "central_pose" not in self._cache:
+            n = self.n_poses
+            adj = coo_matrix((np.ones(self.n_edges), (self.i, self.j)), shape=(n, n)).tocsr()
+
+            def hops(source: int) -> FloatArray:
+                d = shortest_path(adj, directed=False, unweighted=True, indices=source)
+                return np.where(np.isfinite(d), d, -1.0)  # -1: another component
+
+            # integer hop counts: lexicographic keys as key_1 * (4 n + 1) + key_2, exact
+            big = 4.0 * n + 1.0
+            d_anchor = hops(self.anchor)
+            other = d_anchor < 0
+            nearest, total, reach = d_anchor, np.zeros(n), np.zeros(n)
+            for k in range(4):
+                d = hops(int(np.argmax(nearest * big + total)))
+                nearest = d if k == 0 else np.minimum(nearest, d)
+                total, reach = total + d, np.maximum(reach, d)
+            reach[other] = np.inf
+            self._cache["central_pose"] = int(np.argmin(reach * big + total))
+        return int(self._cache["central_pose"])
 
     def components(self) -> tuple[int, IntArray]:
         """(number of connected components, component label of each pose)."""

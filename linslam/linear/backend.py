@@ -19,8 +19,9 @@ positions are substituted onto the virtual points and stacked with the edge equa
 "absolute" or "both", beyond the paper) the system is non-homogeneous and fixes gauge and scale
 by itself: no anchor is fixed (all 2n virtual points are unknowns) and there is no rho.
 
-The output is put in the graph's frame: the anchor gets the pose the file gives it
-(`graph.initial[anchor]`), or the identity when the file has no poses. With GPS the estimate
+The output is put in the graph's frame: the graph's anchor (or the `anchor` knob's pose, when
+set) gets the pose the file gives it (`graph.initial[anchor]`), or the identity when the file
+has no poses; `anchor_choice="center"` moves only the gauge. With GPS the estimate
 in the GPS planar frame is `diagnostics["poses_gps"]` (directly for absolute equations, through
 the similarity fitted to the fixes for triangles), the frame named by `diagnostics["gps_frame"]`.
 Registered as `linear` (the paper preset), `linear-paper` and `linear-best`.
@@ -90,7 +91,10 @@ class AnchoredSolution:
 
 def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
     """The pose whose frame fixes the gauge; `SolverInputError` when out of range."""
-    a = graph.anchor if config.anchor is None else int(config.anchor)
+    if config.anchor is not None:
+        a = int(config.anchor)
+    else:
+        a = graph.central_pose() if config.anchor_choice == "center" else graph.anchor
     if not 0 <= a < graph.n_poses:
         raise SolverInputError(
             f"linear: anchor {a} is not a pose of the graph (0..{graph.n_poses - 1})"
@@ -99,9 +103,13 @@ def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
 
 
 def edge_blocks(system: EquationSystem, i: IntArray, j: IntArray) -> ComplexArray | None:
-    """Per-edge Hermitian blocks J^H W J (m, 4, 4) over (p_ix, p_iy, p_jx, p_jy) of the first
-    2m rows of `system` when they are the edge equations of (i, j) as `build_edge_equations`
-    lays them out, else None."""
+    """Upper triangles (m, 10), in `np.triu_indices(4)` order, of the per-edge Hermitian blocks
+    J^H W J over (p_ix, p_iy, p_jx, p_jy) of the first 2m rows of `system` when they are the
+    edge equations of (i, j) as `build_edge_equations` lays them out, else None.
+
+    Row 0 of an edge is (a0, a1, a2, 0) on (p_ix, p_iy, p_jx, p_jy), row 1 (b0, b1, 0, b2),
+    with weights w0, w1: the entries are written out, 14 products per edge instead of a
+    batched 4 x 4 matrix product."""
     m = len(i)
     A = system.matrix
     if A.shape[0] < 2 * m or not np.array_equal(A.indptr[: 2 * m + 1], np.arange(2 * m + 1) * 3):
@@ -112,11 +120,21 @@ def edge_blocks(system: EquationSystem, i: IntArray, j: IntArray) -> ComplexArra
     if not np.array_equal(A.indices[: 6 * m], cols.reshape(-1)):
         return None
     data = A.data[: 6 * m].reshape(m, 2, 3)
-    J = np.zeros((m, 2, 4), dtype=np.complex128)
-    J[:, 0, :3] = data[:, 0]
-    J[:, 1, :2], J[:, 1, 3] = data[:, 1, :2], data[:, 1, 2]
-    WJ = system.weight[: 2 * m].reshape(m, 2, 1) * J
-    return np.asarray(np.swapaxes(J.conj(), 1, 2) @ WJ)
+    w = system.weight[: 2 * m].reshape(m, 2)
+    a, b = data[:, 0], data[:, 1]
+    wa, wb = w[:, :1] * a.conj(), w[:, 1:] * b.conj()  # conj(J) W, row by row
+    U = np.empty((m, 10), dtype=np.complex128)
+    U[:, 0] = wa[:, 0] * a[:, 0] + wb[:, 0] * b[:, 0]  # (0, 0)
+    U[:, 1] = wa[:, 0] * a[:, 1] + wb[:, 0] * b[:, 1]  # (0, 1)
+    U[:, 2] = wa[:, 0] * a[:, 2]  # (0, 2)
+    U[:, 3] = wb[:, 0] * b[:, 2]  # (0, 3)
+    U[:, 4] = wa[:, 1] * a[:, 1] + wb[:, 1] * b[:, 1]  # (1, 1)
+    U[:, 5] = wa[:, 1] * a[:, 2]  # (1, 2)
+    U[:, 6] = wb[:, 1] * b[:, 2]  # (1, 3)
+    U[:, 7] = wa[:, 2] * a[:, 2]  # (2, 2)
+    U[:, 8] = 0.0  # (2, 3): no row holds both p_jx and p_jy
+    U[:, 9] = wb[:, 2] * b[:, 2]  # (3, 3)
+    return U
 
 
 def virtual_normal_matrix(
@@ -127,7 +145,7 @@ def virtual_normal_matrix(
     blocks = None if edges is None else edge_blocks(system, *edges)
     if blocks is None:
         return normal_matrix(pattern.reduce_columns(system.matrix), system.weight), None
-    M = pattern.matrix(blocks)
+    M = pattern.upper_matrix(blocks)
     m2 = 2 * len(edges[0]) if edges is not None else 0
     if system.n_equations == m2:
         return M, pattern.key
@@ -236,6 +254,7 @@ class VirtualStage:
 #: the config fields a `VirtualStage` depends on
 STAGE_FIELDS = (
     "axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "ordering", "anchor",
+    "anchor_choice",
     "gps_mode", "gps_adjacent", "delta_req", "f_max", "p_thres", "gps_eps_thres",
     "gps_weighting", "gps_projection", "gps_seed",
 )
@@ -337,6 +356,7 @@ def finish_linear(
     t = time.perf_counter()
     diagnostics: dict = {}
     iterations = 0
+    cost: float | None = None  # GTSAM's objective at the final poses, when a step computed it
     message = f"rho = {rho:.6g} ({scale_message})"
     if gps is not None:
         message += "; " + gps.summary()
@@ -361,6 +381,8 @@ def finish_linear(
                 break
         accepted = alphas[0] > 0
         iterations = len(alphas)
+        if rows is None:  # with GPS rows the step's objective includes them
+            cost = after
         diagnostics.update(
             gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alphas[0],
             gn_steps=alphas,
@@ -382,7 +404,7 @@ def finish_linear(
                 diagnostics["gps_similarity"] = [abs(a), float(np.angle(a)), b.real, b.imag]
             diagnostics["poses_gps"] = poses_gps
             diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
-    poses = to_graph_frame(graph, poses, anchor)
+    poses = to_graph_frame(graph, poses, graph.anchor if config.anchor is None else anchor)
     r = system.matrix @ virtual - system.rhs
     diagnostics.update(
         preset=preset_name(config),
@@ -412,7 +434,7 @@ def finish_linear(
         solve_s=sum(v for k, v in phases.items() if k != "build"),
         phases=phases,
         iterations=iterations,
-        cost=graph_cost(graph, poses),
+        cost=graph_cost(graph, poses) if cost is None else cost,  # a rigid motion keeps it
         status="ok",
         message=message,
         diagnostics=diagnostics,

@@ -18,6 +18,7 @@ EdgeVariance = Literal["paper", "unit", "translation", "propagated"]
 ScaleTerms = Literal["J1+J2", "J1", "J2", "none"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
+AnchorChoice = Literal["graph", "center"]
 SolverName = Literal["auto", "cholmod", "scipy"]
 OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
@@ -103,7 +104,17 @@ class LinearConfig(OutlierKnobs):
 
     anchor: int | None = None
     """Pose (0-based index) whose frame fixes the gauge: p_a = 0, p_ax = L rho, p_ay = i L rho.
-    None means the graph's anchor (its first FIXed pose, else pose 0)."""
+    None means the pose `anchor_choice` names. The estimate is returned in this pose's frame
+    when it is given, else in the graph's anchor's (as every back-end returns it)."""
+
+    anchor_choice: AnchorChoice = "graph"
+    """With `anchor` None, the pose that fixes the gauge (beyond the paper). "graph": the
+    graph's anchor (its first FIXed pose, else pose 0). "center": the pose in the middle of
+    the graph in hops (`PoseGraph.central_pose`), which halves the longest distance to the
+    anchor. The solution drifts from its anchor's frame with that distance (rho, Procedure 7,
+    is one scale for the whole map): on generated Manhattan-like graphs of 30,000 poses
+    `linear-best` reaches f/f* 5.3 from pose 0 and 1.13 from the centre, while at the
+    default sizes the two are within noise of each other (figures in `best_preset`)."""
 
     gps_mode: GpsMode = "triangles"
     """How the graph's GPS fixes enter (see `linslam.linear.gps`). "triangles" (the paper,

@@ -6,9 +6,11 @@ measured position of j in frame i (t_ij, or -e^{-i theta} t_ji for an edge store
 and the two virtual points with P = p_ix - p_i, p_iy - p_i and Q = L, iL (the paper: unit
 axes). The rotation R minimising sum ||R P_k - Q_k||^2 is Kabsch's: H = P Q^T = U S V^T,
 R = V diag(1, det(V U^T)) U^T (the diag fixes a reflection that degenerate, e.g. collinear,
-point sets give), and the frame's rotation in the global frame is R^-1 = R^T. All nodes are
-done at once with batched 2x2 SVDs. In complex form the same optimum is
-theta_i = arg sum_k P_k conj(Q_k) (`closed_form_angles`), used by the tests as a reference.
+point sets give), and the frame's rotation in the global frame is R^-1 = R^T. In the plane
+that optimum has a closed form, theta_i = arg sum_k P_k conj(Q_k) (`closed_form_angles`), which
+`rotations_svd` computes for all nodes at once: one complex `bincount` instead of n batched
+2x2 SVDs (on manhattan.g2o 0.3 ms against 5 ms). The SVD form (`kabsch_rotations`) is kept as
+the tests' reference for the paper's formulation.
 
 "direct" reads the rotation off the virtual points instead: theta_i = arg(p_ix - p_i).
 """
@@ -78,15 +80,22 @@ def rotations_svd(
 ) -> FloatArray:
     """Procedure 9: the heading of every frame in the global frame, shape (n,)."""
     node, P, Q = correspondences(graph, positions, virtual_x, virtual_y, axis_length)
-    R = kabsch_rotations(registration_matrices(node, P, Q, graph.n_poses))
+    return closed_form_angles(node, P, Q, graph.n_poses)
+
+
+def kabsch_angles(node: IntArray, P: ComplexArray, Q: ComplexArray, n: int) -> FloatArray:
+    """Procedure 9 as the paper writes it, by batched SVDs (the tests' reference)."""
+    R = kabsch_rotations(registration_matrices(node, P, Q, n))
     # R maps global offsets to local ones; the frame's rotation is R^T = [[c, -s], [s, c]]
     return np.arctan2(R[:, 0, 1], R[:, 0, 0])
 
 
 def closed_form_angles(node: IntArray, P: ComplexArray, Q: ComplexArray, n: int) -> FloatArray:
-    """The same optimum in complex form: theta_i = arg sum_k P_k conj(Q_k)."""
-    s = np.bincount(node, weights=(P * np.conj(Q)).real, minlength=n) + 1j * np.bincount(
-        node, weights=(P * np.conj(Q)).imag, minlength=n
+    """Kabsch's optimum in complex form: theta_i = arg sum_k P_k conj(Q_k) (the proper rotation
+    maximising sum_k Re(e^{-i theta} P_k conj(Q_k)); no reflection can arise)."""
+    PQ = P * np.conj(Q)
+    s = np.bincount(node, weights=PQ.real, minlength=n) + 1j * np.bincount(
+        node, weights=PQ.imag, minlength=n
     )
     return np.angle(s)
 

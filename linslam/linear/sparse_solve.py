@@ -110,11 +110,14 @@ def normal_matrix(A: sp.spmatrix, weight: FloatArray) -> sp.csc_matrix:
     return sp.csc_matrix((M + M.conj().T) * 0.5)
 
 
-def unit_diagonal(M: sp.csc_matrix) -> tuple[sp.csc_matrix, FloatArray]:
-    """(S M S, s) with S = diag(s), s = 1/sqrt(diag M): the Jacobi-scaled matrix, same pattern."""
-    s = 1.0 / np.sqrt(M.diagonal().real)
-    col = np.repeat(np.arange(M.shape[1]), np.diff(M.indptr))
-    data = M.data * (s[M.indices] * s[col])
+def unit_diagonal(
+    M: sp.csc_matrix, diagonal: FloatArray | None = None
+) -> tuple[sp.csc_matrix, FloatArray]:
+    """(S M S, s) with S = diag(s), s = 1/sqrt(diag M): the Jacobi-scaled matrix, same pattern
+    (`diagonal`: diag M when the caller has it)."""
+    s = 1.0 / np.sqrt(M.diagonal().real if diagonal is None else diagonal)
+    col = np.repeat(s, np.diff(M.indptr))
+    data = M.data * (s[M.indices] * col)
     return sp.csc_matrix((data, M.indices, M.indptr), shape=M.shape), s
 
 
@@ -145,7 +148,7 @@ def factorize(
         raise SolverError(f"{what} is rank-deficient: {int(np.sum(diag <= 0))} unknowns appear in "
                           "no equation with a positive weight")
     M.sort_indices()
-    M_unit, s = unit_diagonal(M)
+    M_unit, s = unit_diagonal(M, diag)
     if backend == "cholmod":
         assert _cholmod is not None
         method = "natural" if preordered else ("amd" if ordering == "auto" else ordering)

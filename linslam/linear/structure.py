@@ -125,8 +125,12 @@ class BlockPattern:
     indices: IntArray
     """CSC row indices, sorted within each column."""
     scatter: IntArray
-    """(m (2k)^2,): the data position of each entry of the edges' blocks, nnz for the entries on
-    the fixed node (dropped)."""
+    """(m, k (2k + 1)): the data position of each upper-triangle entry of the edges' 2k x 2k
+    blocks (`np.triu_indices(2k)` order), nnz for the entries on the fixed node (dropped)."""
+    mirror: IntArray
+    """(m, k (2k - 1)): the data position of the mirror image below the diagonal of each
+    off-diagonal upper-triangle entry (the same order, diagonal entries skipped); nnz for
+    dropped ones."""
     key: bytes
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
 
@@ -141,23 +145,34 @@ class BlockPattern:
     def matrix(self, blocks: NDArray) -> sp.csc_matrix:
         """The normal matrix from per-edge blocks (m, 2k, 2k) over (x_i, x_j): real or complex.
 
-        The blocks are first made exactly Hermitian, (B + B^H)/2: a matrix product leaves
-        rounding-level asymmetry and imaginary diagonals, which CHOLMOD refuses as not
-        positive definite; the sums of conjugate entries then run in the same order, so the
-        assembled matrix is exactly Hermitian too.
+        Only each block's upper triangle is read (`upper_matrix`): a matrix product leaves
+        rounding-level asymmetry and imaginary diagonals, which CHOLMOD refuses as not positive
+        definite, and one triangle mirrored is exactly Hermitian.
         """
         B = np.asarray(blocks)
-        flat = (0.5 * (B + np.swapaxes(B, 1, 2).conj())).reshape(-1)
+        rows, cols = np.triu_indices(2 * self.k)
+        return self.upper_matrix(B[:, rows, cols])
+
+    def upper_matrix(self, upper: NDArray) -> sp.csc_matrix:
+        """The normal matrix from the upper triangles (m, k (2k + 1)) of the per-edge blocks, in
+        `np.triu_indices(2k)` order, real or complex: each entry is scattered to its place and,
+        conjugated, to its mirror, so the result is exactly Hermitian by construction (the
+        diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
+        U = np.asarray(upper)
         length = self.nnz + 1
-        if np.iscomplexobj(flat):
-            data = np.bincount(self.scatter, flat.real, length) + 1j * np.bincount(
-                self.scatter, flat.imag, length
+        rows, cols = np.triu_indices(2 * self.k)
+        off = rows != cols
+        real = np.ascontiguousarray(U.real)
+        data = np.bincount(self.scatter.ravel(), real.ravel(), length)
+        data += np.bincount(self.mirror.ravel(), real[:, off].ravel(), length)
+        if np.iscomplexobj(U):
+            imag = np.ascontiguousarray(U.imag)
+            imag[:, ~off] = 0.0
+            data = data + 1j * (
+                np.bincount(self.scatter.ravel(), imag.ravel(), length)
+                - np.bincount(self.mirror.ravel(), imag[:, off].ravel(), length)
             )
-        else:
-            data = np.bincount(self.scatter, flat, length)
-        return sp.csc_matrix(
-            (data[:-1], self.indices, self.indptr), shape=(self.size, self.size)
-        )
+        return sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
 
     def gather(self, full: NDArray) -> NDArray:
         """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""
@@ -232,13 +247,18 @@ def block_pattern(
     lin = np.concatenate([cols[valid] * size + rows[valid], d_cols * size + d_rows])
     uniq, inverse = np.unique(lin, return_inverse=True)
     nnz = len(uniq)
-    scatter = np.full(len(rows), nnz, dtype=np.int64)
-    scatter[valid] = inverse[: int(valid.sum())]
+    flat = np.full(len(rows), nnz, dtype=np.int64)
+    flat[valid] = inverse[: int(valid.sum())]
+    full = flat.reshape(len(pos), 2 * k, 2 * k)
+    up_r, up_c = np.triu_indices(2 * k)
+    scatter = np.ascontiguousarray(full[:, up_r, up_c])
+    off = up_r != up_c
+    mirror = np.ascontiguousarray(full[:, up_c[off], up_r[off]])
     indices = np.asarray(uniq % size, dtype=np.int64)
     counts = np.bincount(uniq // size, minlength=size)
     indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     digest = hashlib.blake2b(key[0] + repr(key[1:]).encode(), digest_size=16).digest()
-    pattern = BlockPattern(n, k, fixed, index, indptr, indices, scatter, digest)
+    pattern = BlockPattern(n, k, fixed, index, indptr, indices, scatter, mirror, digest)
     return _PATTERNS.store(key, pattern)
 
 

@@ -129,3 +129,22 @@ def test_duplicates_name_the_edge_each_repeats_and_lines_follow_the_edges():
     assert g.replace(measurement=g.measurement + 1e-3).edge_lines() is None
     with pytest.raises(GraphError, match="edge lines"):
         g.remember_edge_lines(np.array([1, 2]))
+
+
+def test_central_pose_is_near_the_graph_centre():
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import shortest_path
+
+    from tests.linslam.linear.builders import chain, grid_with_loops, tree_with_chords
+
+    rng = np.random.default_rng(0)
+    assert chain(21, rng).central_pose() == 10
+    assert chain(20, rng).central_pose() in (9, 10)
+    for g in (grid_with_loops(5, 5), grid_with_loops(6, 9), tree_with_chords(300, 100, rng)):
+        n = g.n_poses
+        adj = sp.coo_matrix((np.ones(g.n_edges), (g.i, g.j)), shape=(n, n))
+        eccentricity = shortest_path(adj, directed=False, unweighted=True).max(axis=1)
+        assert eccentricity[g.central_pose()] == eccentricity.min()  # the radius
+    # a second component does not move it: a 21-pose chain plus a separate edge
+    two = chain(23, rng).with_edges(np.r_[np.arange(20), 21])
+    assert two.central_pose() == 10

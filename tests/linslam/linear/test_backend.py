@@ -76,6 +76,7 @@ def test_noise_free_graphs_are_recovered_exactly(kind, L, form):
         {"position_refinement": "linear"},
         {"position_refinement": "gauss-newton"},
         {"solver": "scipy"},
+        {"anchor_choice": "center"},
     ],
 )
 def test_every_knob_keeps_noise_free_recovery_exact(changes):
@@ -165,6 +166,20 @@ def test_changing_the_anchor_keeps_noise_free_recovery_exact():
         assert_exact(est, g)
         assert est.diagnostics["anchor"] == anchor
         assert np.all(est.poses[anchor] == 0)
+
+
+def test_central_anchor_fixes_the_gauge_but_keeps_the_graphs_frame():
+    rng = np.random.default_rng(11)
+    g = tree_with_chords(40, 40, rng, noise_rng=rng)
+    first = solve_linear(g, LinearConfig(axis_length=2.0))
+    center = solve_linear(g, LinearConfig(axis_length=2.0, anchor_choice="center"))
+    assert first.diagnostics["anchor"] == 0
+    assert center.diagnostics["anchor"] == g.central_pose() != 0
+    assert np.all(center.poses[0] == 0)  # the output frame is still the graph anchor's
+    # with noise the two gauges give different least-squares solutions, both near the truth
+    assert np.abs(center.poses - first.poses).max() > 1e-6
+    for est in (first, center):
+        assert trajectory_error(est.poses, g.truth).ate_rmse < 0.5
 
 
 def test_a_disconnected_graph_is_refused():

@@ -9,6 +9,7 @@ from linslam import se2
 from linslam.linear.rotations import (
     closed_form_angles,
     correspondences,
+    kabsch_angles,
     kabsch_rotations,
     registration_matrices,
     rotations_direct,
@@ -37,7 +38,7 @@ def test_exact_rotations_from_noise_free_data(L):
         assert np.abs(se2.wrap_angle(theta_s - g.truth[:, 2] - 0.7)).max() < 1e-12
 
 
-def test_svd_matches_the_complex_closed_form_on_noisy_data():
+def test_closed_form_matches_the_papers_svd_registration_on_noisy_data():
     rng = np.random.default_rng(1)
     g = tree_with_chords(60, 50, rng)
     p, px, py = truth_inputs(g.truth, 1.0)
@@ -45,7 +46,9 @@ def test_svd_matches_the_complex_closed_form_on_noisy_data():
     p, px, py = p + noise(), px + noise(), py + noise()
     node, P, Q = correspondences(g, p, px, py, 1.0)
     ref = closed_form_angles(node, P, Q, g.n_poses)
-    assert np.abs(se2.wrap_angle(rotations_svd(g, p, px, py, 1.0) - ref)).max() < 1e-10
+    kabsch = kabsch_angles(node, P, Q, g.n_poses)
+    assert np.abs(se2.wrap_angle(kabsch - ref)).max() < 1e-10
+    assert np.abs(se2.wrap_angle(rotations_svd(g, p, px, py, 1.0) - kabsch)).max() < 1e-10
     # and the result minimises sum |e^{-i theta} P - Q|^2 over a grid of angles
     phis = np.linspace(-np.pi, np.pi, 20001)
     for k in range(5):

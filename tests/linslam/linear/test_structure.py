@@ -158,3 +158,24 @@ def test_block_index_orders_nodes_and_drops_the_fixed_one():
     index = structure.block_index(perm, 2, 2)
     # order without node 2: 3, 0, 1 -> node 3 at 0-1, node 0 at 2-3, node 1 at 4-5
     assert index.tolist() == [2, 3, 4, 5, -1, -1, 0, 1]
+
+
+@pytest.mark.parametrize("form", ["paper", "division_free"])
+def test_virtual_blocks_give_the_sliced_complex_normal_matrix_exactly_hermitian(form):
+    from linslam.linear.backend import virtual_normal_matrix
+    from linslam.linear.sparse_solve import normal_matrix
+
+    g = noisy_graph(7)
+    system = build_edge_equations(g, 3.0, form, 1e-9, "propagated")
+    fixed = 5
+    pattern = structure.block_pattern(g.i, g.j, g.n_poses, 2, fixed, "amd")
+    M, key = virtual_normal_matrix(system, pattern, (g.i, g.j))
+    assert key == pattern.key  # assembled from the per-edge blocks
+    keep = pattern.index >= 0
+    A = sp.csr_matrix(system.matrix)[:, np.flatnonzero(keep)]
+    ref = normal_matrix(A, system.weight).toarray()
+    got = M.toarray()[np.ix_(pattern.index[keep], pattern.index[keep])]
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    dense = M.toarray()
+    assert np.array_equal(dense, dense.conj().T)
+    assert np.all(np.diag(dense).imag == 0)

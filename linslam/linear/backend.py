@@ -63,7 +63,6 @@ from linslam.linear.refine import gauss_newton_step, refine_positions_linear
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
 from linslam.linear.sparse_solve import (
-    Factorization,
     Solver,
     factorize,
     normal_matrix,
@@ -83,8 +82,12 @@ class AnchoredSolution:
     """v0 (2n,): the part independent of rho (zero for homogeneous equations)."""
     virtual1: ComplexArray
     """v1 (2n,): v(rho) = v0 + rho v1; the anchor's entries are L and iL."""
-    factorization: Factorization
-    """The factored normal matrix (for reuse and diagnostics)."""
+    solver: str
+    """The backend that factored the normal matrix ("cholmod" or "scipy")."""
+    min_pivot: float
+    """Smallest pivot of its unit-diagonal scaling (`Factorization.min_pivot`). The factor
+    itself is not kept: on a 1,000,000-pose graph it is gigabytes, freed before the
+    refinements factor their own systems."""
     factorize_s: float
     solve_s: float
 
@@ -208,7 +211,9 @@ def solve_anchored(
     v0 = full[:, 1].copy() if not homogeneous else np.zeros(size, dtype=np.complex128)
     if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
-    return AnchoredSolution(v0, v1, fact, t1 - t0, time.perf_counter() - t1)
+    return AnchoredSolution(
+        v0, v1, fact.backend, fact.min_pivot, t1 - t0, time.perf_counter() - t1
+    )
 
 
 def solve_free(system: EquationSystem, solver: Solver = "auto") -> AnchoredSolution:
@@ -225,7 +230,9 @@ def solve_free(system: EquationSystem, solver: Solver = "auto") -> AnchoredSolut
     if not np.all(np.isfinite(x)):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
     v1 = np.zeros(system.n_virtual, dtype=np.complex128)
-    return AnchoredSolution(x, v1, fact, t1 - t0, time.perf_counter() - t1)
+    return AnchoredSolution(
+        x, v1, fact.backend, fact.min_pivot, t1 - t0, time.perf_counter() - t1
+    )
 
 
 @dataclass(frozen=True)
@@ -409,8 +416,8 @@ def finish_linear(
     diagnostics.update(
         preset=preset_name(config),
         anchor=anchor,
-        solver=sol.factorization.backend,
-        min_pivot=sol.factorization.min_pivot,
+        solver=sol.solver,
+        min_pivot=sol.min_pivot,
         rho=rho,
         scale_message=scale_message,
         **scale_diag,

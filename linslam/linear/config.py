@@ -111,10 +111,14 @@ class LinearConfig(OutlierKnobs):
     """With `anchor` None, the pose that fixes the gauge (beyond the paper). "graph": the
     graph's anchor (its first FIXed pose, else pose 0). "center": the pose in the middle of
     the graph in hops (`PoseGraph.central_pose`), which halves the longest distance to the
-    anchor. The solution drifts from its anchor's frame with that distance (rho, Procedure 7,
-    is one scale for the whole map): on generated Manhattan-like graphs of 30,000 poses
-    `linear-best` reaches f/f* 5.3 from pose 0 and 1.13 from the centre, while at the
-    default sizes the two are within noise of each other (figures in `best_preset`)."""
+    anchor. The anchored least-squares solution shrinks with the distance from its anchor
+    (on a generated 30,000-pose Manhattan graph the median |p_ix - p_i| is below 1e-3 L), so
+    the far frames' rotations come from tiny vectors. The choice matters at scale but not in
+    one direction: `linear-best` f/f* from pose 0 / from the centre on generated Manhattan
+    graphs (seeds 0, 1) is 1.002 / 1.004 and 1.017 / 1.049 at 1,000 poses, 1.105 / 1.104 and
+    1.147 / 1.036 at 3,500, 1.112 / 1.145 and 1.243 / 1.029 at 10,000, 1.606 / 2.535 and
+    1.028 / 1.114 at 20,000, 5.860 / 1.128 and 1.140 / 1.209 at 30,000; on manhattan.g2o
+    1.027 / 1.069. So "graph" stays the default of both presets."""
 
     gps_mode: GpsMode = "triangles"
     """How the graph's GPS fixes enter (see `linslam.linear.gps`). "triangles" (the paper,

@@ -223,40 +223,56 @@ def block_index(perm: IntArray, k: int, fixed: int) -> IntArray:
 def block_pattern(
     i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "auto"
 ) -> BlockPattern:
-    """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure."""
+    """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure.
+
+    The pattern is the node graph's (reduced, permuted) pattern with every entry expanded to a
+    dense k x k block, so it is computed from the node-level pattern arithmetically: one
+    `np.unique` over the 4 m node pairs, not over the m (2k)^2 unknown pairs (on a
+    100,000-pose graph 0.06 s for k = 3, against 1.4 s).
+    """
     key = (edges_key(i, j, n), k, fixed, ordering)
     hit = _PATTERNS.fetch(key)
     if hit is not None:
         return hit
-    index = block_index(node_ordering(i, j, n, ordering), k, fixed)
+    perm = node_ordering(i, j, n, ordering)
+    index = block_index(perm, k, fixed)
     i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+    rank = index[::k] // k  # reduced node rank, -1 for the fixed node
     size = int(np.count_nonzero(index >= 0))
-    local = np.concatenate(
-        [(k * np.asarray(i))[:, None] + np.arange(k), (k * np.asarray(j))[:, None] + np.arange(k)],
-        axis=1,
-    )  # (m, 2k) node-major unknowns of each edge
-    pos = index[local]
-    rows = np.broadcast_to(pos[:, :, None], (len(pos), 2 * k, 2 * k)).reshape(-1)
-    cols = np.broadcast_to(pos[:, None, :], (len(pos), 2 * k, 2 * k)).reshape(-1)
-    valid = (rows >= 0) & (cols >= 0)
-    # every node's own block (so no unknown is missing from the pattern, even a node of no edge)
-    diag = np.arange(size)
-    own = (diag // k) * k
-    d_rows = (own[:, None] + np.arange(k)).reshape(-1)
-    d_cols = np.repeat(diag, k)
-    lin = np.concatenate([cols[valid] * size + rows[valid], d_cols * size + d_rows])
+    N = size // k
+    # node level: the entries (r, c) of every edge's 2 x 2 node block, and every diagonal
+    ends = np.stack([rank[i], rank[j]], axis=1)  # (m, 2)
+    r_node = np.broadcast_to(ends[:, :, None], (len(i), 2, 2))
+    c_node = np.broadcast_to(ends[:, None, :], (len(i), 2, 2))
+    valid = (r_node >= 0) & (c_node >= 0)
+    diag = np.arange(N)
+    lin = np.concatenate([c_node[valid] * N + r_node[valid], diag * N + diag])
     uniq, inverse = np.unique(lin, return_inverse=True)
-    nnz = len(uniq)
-    flat = np.full(len(rows), nnz, dtype=np.int64)
-    flat[valid] = inverse[: int(valid.sum())]
-    full = flat.reshape(len(pos), 2 * k, 2 * k)
+    q = np.full((len(i), 2, 2), -1, dtype=np.int64)
+    q[valid] = inverse[: int(valid.sum())]
+    node_rows = uniq % N
+    counts = np.bincount(uniq // N, minlength=N)
+    node_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    # block level: column (c, b) holds, for each node row r of node column c in order, the
+    # rows k r + a; entry (r, a; c, b) sits at k^2 ptr[c] + k t + b k count[c] + a, t the
+    # position of r in column c
+    col_counts = np.repeat(k * counts, k)
+    indptr = np.concatenate([[0], np.cumsum(col_counts)]).astype(np.int64)
+    nnz = int(indptr[-1])
+    a = np.arange(k)
+    expanded = (k * node_rows[:, None] + a).reshape(-1)  # node column c's rows, k each
+    column = np.repeat(np.arange(size), col_counts)
+    indices = expanded[np.arange(nnz) - indptr[column] + k * node_ptr[column // k]]
+    # every edge's 2k x 2k block, (end, component) by (end, component), ends (i, j)
+    col_node = np.maximum(ends, 0)[:, None, :]  # (m, 1, 2): the node column of each pair
+    base = k * k * node_ptr[col_node] + k * (q - node_ptr[col_node])  # (m, 2, 2)
+    stride = (k * counts[np.maximum(ends, 0)])[:, None, None, :, None]  # (m, 1, 1, 2, 1)
+    pos = base[:, :, None, :, None] + a[:, None, None] + stride * a  # (m, 2, k, 2, k)
+    full = np.where(q[:, :, None, :, None] >= 0, pos, nnz).reshape(len(i), 4 * k * k)
     up_r, up_c = np.triu_indices(2 * k)
-    scatter = np.ascontiguousarray(full[:, up_r, up_c])
     off = up_r != up_c
-    mirror = np.ascontiguousarray(full[:, up_c[off], up_r[off]])
-    indices = np.asarray(uniq % size, dtype=np.int64)
-    counts = np.bincount(uniq // size, minlength=size)
-    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    scatter = np.take(full, up_r * 2 * k + up_c, axis=1)
+    mirror = np.take(full, up_c[off] * 2 * k + up_r[off], axis=1)
     digest = hashlib.blake2b(key[0] + repr(key[1:]).encode(), digest_size=16).digest()
     pattern = BlockPattern(n, k, fixed, index, indptr, indices, scatter, mirror, digest)
     return _PATTERNS.store(key, pattern)

@@ -11,9 +11,11 @@ export LINSLAM_DATA ?= $(abspath ../shared/datasets)
 
 $(STAMP): pyproject.toml Makefile
 	@if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	  if ! [ -e /usr/include/suitesparse/cholmod.h ]; then \
-	    echo "[setup] apt-get install libsuitesparse-dev (for CHOLMOD)"; \
-	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsuitesparse-dev >/dev/null) \
+	  if ! [ -e /usr/include/suitesparse/cholmod.h ] || ! dpkg -s libopenblas0-pthread >/dev/null 2>&1; then \
+	    echo "[setup] apt-get install libsuitesparse-dev libopenblas0-pthread (CHOLMOD, and OpenBLAS for its supernodal factorizations)"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsuitesparse-dev libopenblas0-pthread >/dev/null) \
+	      || (DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsuitesparse-dev >/dev/null \
+	          && echo "[setup] OpenBLAS not installed: CHOLMOD uses the reference BLAS") \
 	      || echo "[setup] could not install libsuitesparse-dev: the SciPy solver will be used"; \
 	  fi; \
 	else \

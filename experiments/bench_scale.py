@@ -1,13 +1,13 @@
 """Scaling benchmark: time and peak memory against poses, each run in a fresh child process.
 
 `python -m experiments.bench_scale [--sizes 1000 10000 ...] [--methods linear-best ...]
-[--ekf-sizes 250 500 ...] [--out FILE.json]` generates Manhattan-like graphs (seed 0, the
-generator's defaults: the world grows with n and loop closures are capped near M3500's
-density) and runs each method once per size in a child process with BLAS pinned to one
-thread, recording the generation time, the solve's wall time and phases, and the child's
-peak RSS. A child that fails (out of memory, the EKF refusing a state too large) is a row
-with its error. The log-log slope of time against poses is fitted per method over the sizes
-that ran. The machine is shared with other work: single runs at large n are noisy.
+[--ekf-sizes 250 500 ...] [--blas-threads T] [--out FILE.json]` generates Manhattan-like
+graphs (seed 0, the generator's defaults: the world grows with n and loop closures are capped
+near M3500's density) and runs each method once per size in a child process with BLAS pinned
+to T threads (default 1), recording the generation time, the solve's wall time and phases,
+and the child's peak RSS. A child that fails (out of memory, the EKF refusing a state too
+large) is a row with its error. The log-log slope of time against poses is fitted per method
+over the sizes that ran. The machine is shared with other work: single runs at large n are noisy.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ SIZES = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
 EKF_SIZES = (250, 500, 1_000, 2_000, 3_000, 4_000)
 
 
-def child(n: int, method_name: str) -> dict[str, Any]:
+def child(n: int, method_name: str, blas_threads: int = 1) -> dict[str, Any]:
     """One generation and one solve in this process (the `--child` mode)."""
     from threadpoolctl import threadpool_limits
 
@@ -42,7 +42,7 @@ def child(n: int, method_name: str) -> dict[str, Any]:
     gen_s = time.perf_counter() - t
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     method = get_method(method_name)
-    with threadpool_limits(1):
+    with threadpool_limits(blas_threads):
         t = time.perf_counter()
         est = method.solve(graph, method.config())
         total = time.perf_counter() - t
@@ -55,11 +55,13 @@ def child(n: int, method_name: str) -> dict[str, Any]:
         "peak_rss_mb": peak, "rss_before_solve_mb": before,
         "cost": graph_cost(graph, est.poses),
         "ate_truth_m": trajectory_error(est.poses, graph.truth).ate_rmse, "status": "ok",
+        "blas_threads": blas_threads,
     }
 
 
-def run_child(n: int, method: str, timeout: float) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "experiments.bench_scale", "--child", str(n), method]
+def run_child(n: int, method: str, timeout: float, blas_threads: int = 1) -> dict[str, Any]:
+    cmd = [sys.executable, "-m", "experiments.bench_scale", "--child", str(n), method,
+           "--blas-threads", str(blas_threads)]
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -88,16 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ekf-sizes", type=int, nargs="*", default=list(EKF_SIZES))
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per child")
     parser.add_argument("--out", help="write the rows and slopes as JSON here")
+    parser.add_argument("--blas-threads", type=int, default=1,
+                        help="BLAS threads of each child (1: comparable across methods; CHOLMOD's "
+                             "supernodal factorization uses BLAS above 60,000 unknowns)")
     parser.add_argument("--child", nargs=2, metavar=("N", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        print(json.dumps(child(int(args.child[0]), args.child[1])))
+        print(json.dumps(child(int(args.child[0]), args.child[1], args.blas_threads)))
         return 0
     plan = [(n, m) for m in args.methods for n in args.sizes]
     plan += [(n, "ekf") for n in args.ekf_sizes]
     rows: list[dict[str, Any]] = []
     for n, method in plan:
-        row = run_child(n, method, args.timeout)
+        row = run_child(n, method, args.timeout, args.blas_threads)
         rows.append(row)
         print(json.dumps(row), flush=True)
         if args.out:  # after every row, so a long run can be read while it goes

@@ -258,32 +258,42 @@ def _restore_bridges(graph: PoseGraph, kept: BoolArray) -> tuple[BoolArray, int]
         restored += int(bridge.sum())
 
 
-def _alternatives(
-    graph: PoseGraph,
-    support: BoolArray,
-    previous: BoolArray,
-    alt: Alternatives | None,
-    prior: FloatArray,
+def _affected(
+    graph: PoseGraph, support: BoolArray, previous: BoolArray, alt: Alternatives,
     knobs: OutlierKnobs,
-) -> Alternatives:
-    """The alternatives on `support`; when it only lost edges since the previous pass, only the
-    edges whose selected paths used a lost edge are enumerated again (the others keep their
-    best paths: losing candidates they did not select cannot change their selection). That
-    fails only where a lost edge lets another half-edge into a capped row (a node of degree
-    above `outlier_max_degree`), so then everything is enumerated again."""
-    args = (prior, knobs.outlier_max_paths, knobs.outlier_max_degree, knobs.outlier_max_length)
-    if alt is None or np.any(support & ~previous):
-        return alternatives(graph, support, *args)
+) -> IntArray | None:
+    """The edges whose alternatives can change when the support shrinks from `previous` to
+    `support`: those whose selected paths used a lost edge (losing candidates an edge did not
+    select cannot change its selection). None when every edge must be enumerated again: the
+    support gained edges, or a lost edge lets another half-edge into a capped row (a node of
+    degree above `outlier_max_degree`)."""
+    if np.any(support & ~previous):
+        return None
     lost = previous & ~support
     degree = np.bincount(
         np.r_[graph.i[previous], graph.j[previous]], minlength=graph.n_poses
     )
     ends = np.r_[graph.i[lost], graph.j[lost]]
     if np.any(degree[ends] > knobs.outlier_max_degree):
-        return alternatives(graph, support, *args)
+        return None
     used = alt.path >= 0
     hit = (used & lost[np.where(used, alt.path, 0)]).any(axis=1)
-    affected = np.unique(alt.edge[hit])
+    return np.unique(alt.edge[hit])
+
+
+def _alternatives(
+    graph: PoseGraph,
+    support: BoolArray,
+    alt: Alternatives | None,
+    affected: IntArray | None,
+    prior: FloatArray,
+    knobs: OutlierKnobs,
+) -> Alternatives:
+    """The alternatives on `support`: all enumerated (`alt` or `affected` None), or `alt` with
+    the `affected` edges' enumerated again (`_affected`)."""
+    args = (prior, knobs.outlier_max_paths, knobs.outlier_max_degree, knobs.outlier_max_length)
+    if alt is None or affected is None:
+        return alternatives(graph, support, *args)
     fresh = alternatives(graph, support, *args, query=affected)
     return concatenate([subset(alt, ~np.isin(alt.edge, affected)), fresh])
 
@@ -298,10 +308,10 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
     support = np.ones(m, dtype=bool)
     passes = 0
     alt: Alternatives | None = None
-    previous = support
+    affected: IntArray | None = None
     while True:
         passes += 1
-        alt = _alternatives(graph, support, previous, alt, prior, knobs)
+        alt = _alternatives(graph, support, alt, affected, prior, knobs)
         fences = iqr_fences(graph, alt, knobs.outlier_iqr_k, knobs.outlier_iqr_floor)
         unsupported = fences.support < knobs.outlier_min_support
         with np.errstate(invalid="ignore"):
@@ -312,7 +322,10 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
         kept = ~rejected
         if not knobs.outlier_iterate or passes >= MAX_PASSES or np.array_equal(kept, support):
             break
-        previous, support = support, kept
+        affected = _affected(graph, kept, support, alt, knobs)
+        if affected is not None and len(affected) == 0:
+            break  # no selected path used a lost edge: the next pass would decide the same
+        support = kept
     kept, restored = _restore_bridges(graph, kept)
     chi2 = np.full(m, np.nan)
     if knobs.outlier_unsupported == "verify":

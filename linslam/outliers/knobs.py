@@ -87,8 +87,9 @@ class OutlierKnobs:
     (at most `MAX_PASSES` = 10 passes): a removed edge no longer supports others. Default on:
     in the measurement a genuine edge whose few paths ran through a false closure was flagged
     in the first pass and cleared in the second (random, drop, length 5: precision 0.43 ->
-    0.45, recall 0.94 -> 1.00); usually 2 passes, the later ones re-enumerating only the
-    edges whose selected paths lost an edge."""
+    0.45, recall 0.94 -> 1.00); the later passes re-enumerate only the edges whose selected
+    paths lost an edge, and the loop stops when there are none (the next pass would decide
+    the same), so there are usually 1 or 2."""
 
     def __post_init__(self) -> None:
         validate_outlier_knobs(self)

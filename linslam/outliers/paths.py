@@ -174,7 +174,11 @@ def join(left: IntArray, right: IntArray) -> tuple[IntArray, IntArray]:
     """(li, ri): every pair of positions with left[li] == right[ri] (a vectorised equi-join)."""
     order = np.argsort(right, kind="stable")
     ordered = right[order]
-    keys, first, count = np.unique(ordered, return_index=True, return_counts=True)
+    # the runs of equal keys of the sorted array (what np.unique would find, without sorting
+    # again)
+    first = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(ordered) else order
+    count = np.diff(np.r_[first, len(ordered)])
+    keys = ordered[first]
     slot = np.minimum(np.searchsorted(keys, left), max(len(keys) - 1, 0))
     hit = keys[slot] == left if len(keys) else np.zeros(len(left), dtype=bool)
     li = np.flatnonzero(hit)

@@ -181,7 +181,7 @@ def test_linear_solve_on_the_kept_edges():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_incremental_pass_equals_a_full_enumeration(seed):
-    from linslam.outliers.detect import _alternatives
+    from linslam.outliers.detect import _affected, _alternatives
     from linslam.outliers.paths import alternatives
 
     rng = np.random.default_rng(seed)
@@ -192,10 +192,18 @@ def test_incremental_pass_equals_a_full_enumeration(seed):
     first = alternatives(graph, full, prior, 2, 16, 4)
     support = full.copy()
     support[rng.choice(graph.n_edges, 25, replace=False)] = False
-    fast = _alternatives(graph, support, full, first, prior, knobs)
+    affected = _affected(graph, support, full, first, knobs)
+    assert affected is not None and len(affected) > 0
+    fast = _alternatives(graph, support, first, affected, prior, knobs)
     ref = alternatives(graph, support, prior, 2, 16, 4)
 
     def rows(a):
         return sorted(zip(a.edge.tolist(), map(tuple, a.path.tolist()), strict=True))
 
     assert rows(fast) == rows(ref)
+    # losing only edges that no selected path uses changes nothing: the fixed point
+    unused = np.setdiff1d(np.arange(graph.n_edges), first.path[first.path >= 0])
+    support = full.copy()
+    support[unused[:3]] = False
+    assert len(_affected(graph, support, full, first, knobs)) == 0
+    assert rows(alternatives(graph, support, prior, 2, 16, 4)) == rows(first)

@@ -37,8 +37,11 @@ analysis several times cheaper)."""
 #: "auto" ordering: METIS for node graphs of more nodes than this
 METIS_ABOVE = 50_000
 
-#: how many graph structures the caches keep
-CACHE_SIZE = 8
+#: how many entries each cache keeps: a linear-best solve uses two patterns (k = 2 and 3) and
+#: three symbolic factors per graph, so 32 serves the five orderings of `experiments.bench
+#: --orderings` interleaved on two graphs without evicting what the next round needs (8 did
+#: not, and re-analysed in every round)
+CACHE_SIZE = 32
 
 _T = TypeVar("_T")
 

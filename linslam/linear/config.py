@@ -245,9 +245,10 @@ def best_preset() -> LinearConfig:
     1.08 / 1.09x, 1.67 / 1.29 / 1.29x and 0.91 / 1.04 / 1.28x; two steps 3.34 / 2.75 / 3.28x
     in the interleaved run of the candidates alone (the bench runs put it at 1.9-3.3x, below
     one step on some graphs: noise; a second step costs one more 3n factorization). After
-    Procedure 9 became a closed form and the normal matrices an upper-triangle assembly, on a
-    quiet machine (load 1.4, the committed experiments/bench_baseline.json): this preset 2.39 /
-    2.24 / 2.58x, "linear" only 1.73 / 1.28 / 1.56x, two steps 3.85 / 2.87 / 4.03x. Strictly,
+    Procedure 9 became a closed form and the normal matrices an upper-triangle assembly, on the
+    quiet machine (load 0.8-1.4), in two runs: this preset 2.39 / 2.24 / 2.58x and 2.42 / 2.54 /
+    2.49x (the committed experiments/bench_baseline.json), "linear" only 1.73 / 1.28 / 1.56x
+    and 1.65 / 1.59 / 1.43x, two steps 3.85 / 2.87 / 4.03x and 3.43 / 3.71 / 3.73x. Strictly,
     only "linear" stays within 2x; one Gauss-Newton step exceeds the budget by 0-50 %
     depending on the run. We chose it over "linear", whose f/f* is 5-19 % worse on the real
     files and whose ATE against the optimum is worse than LAGO's on intel and city10000 (0.053

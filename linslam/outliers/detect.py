@@ -20,7 +20,8 @@ estimate of the verified graph (`linslam.outliers.verify`). Odometry (|i - j| = 
 dropped for lack of support. The removal never disconnects the graph: removed edges that join
 two components of the kept graph are put back (`n_restored`, before the chi-square test, which
 needs a connected verified graph). With `outlier_iterate` the fence test is repeated with only
-the kept edges as support until the kept set stops changing (at most `MAX_PASSES`).
+the kept edges as support until the kept set stops changing, or no selected path used an edge
+it lost (the next pass would decide the same), at most `MAX_PASSES` times.
 
 Defaults, measured on the manhattan generator at its default size (3500 poses, about 2500
 loop closures) with 5 % / 10 % false loop closures of each Vertigo policy, seeds 0-4

@@ -38,7 +38,7 @@ from scipy.stats import chi2 as chi2_distribution
 
 from linslam import se2
 from linslam.cost import graph_cost
-from linslam.graph import PoseGraph
+from linslam.graph import PoseGraph, require_connected
 from linslam.types import BoolArray, FloatArray, IntArray
 
 #: entries of one block of dense right-hand sides (3 columns per tested edge): 128 MiB
@@ -121,12 +121,13 @@ def verify_unsupported(
     graph: PoseGraph, kept: BoolArray, tested: IntArray, alpha: float
 ) -> Verification:
     """The test of the module docstring for the edges `tested` of `graph`, against the graph
-    of the `kept` edges (connected)."""
+    of the `kept` edges (connected when `graph` is; `SolverInputError` when it is not)."""
     from linslam.linear.refine import edge_gradient, edge_normal_blocks
     from linslam.linear.sparse_solve import factorize, resolve_solver
     from linslam.linear.structure import block_pattern
 
     t0 = time.perf_counter()
+    require_connected(graph, 'outlier removal (outlier_unsupported="verify")')
     sub = graph.with_edges(kept)
     poses = verified_estimate(sub)
     n = sub.n_poses

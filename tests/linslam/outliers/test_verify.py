@@ -117,3 +117,16 @@ def test_verification_reports_the_verified_graph_and_its_threshold():
 def test_alpha_out_of_range_is_refused(alpha):
     with pytest.raises(InputError, match="outlier_verify_alpha"):
         OutlierKnobs(outlier_verify_alpha=alpha)
+
+
+def test_verification_refuses_a_disconnected_graph_by_name():
+    from linslam.errors import SolverInputError
+
+    rng = np.random.default_rng(4)
+    truth = random_walk(50, rng)
+    i = np.r_[np.arange(24), np.arange(25, 49), 2]
+    j = np.r_[np.arange(1, 25), np.arange(26, 50), 20]  # (2, 20): unsupported, so tested
+    graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
+    with pytest.raises(SolverInputError, match="outlier removal.*verify.*disconnected"):
+        remove_outliers(graph, OutlierKnobs())
+    assert remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop")).rejected.tolist() == [48]

@@ -129,4 +129,5 @@ def test_verification_refuses_a_disconnected_graph_by_name():
     graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
     with pytest.raises(SolverInputError, match="outlier removal.*verify.*disconnected"):
         remove_outliers(graph, OutlierKnobs())
-    assert remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop")).rejected.tolist() == [48]
+    drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
+    assert drop.rejected.tolist() == [48]

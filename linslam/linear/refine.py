@@ -28,6 +28,7 @@ absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothin
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,8 +37,8 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
-from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
-from linslam.linear.structure import Ordering, block_pattern
+from linslam.linear.sparse_solve import Factorization, Solver, factorize, resolve_solver
+from linslam.linear.structure import BlockPattern, Ordering, block_pattern
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -94,6 +95,56 @@ def assemble_normal(
     return H, edge_gradient(i, j, Ai, Aj, weight, residual, n)
 
 
+@dataclass(frozen=True)
+class EdgeSystem:
+    """The factored normal equations of edge terms, in the graph's reduced pattern."""
+
+    pattern: BlockPattern
+    """The reduced, fill-reducing-ordered pattern (`structure.block_pattern`)."""
+    factorization: Factorization
+    """H factored (reduced order)."""
+    gradient: FloatArray
+    """g = sum J^T W r, node-major (n k,)."""
+
+    def step(self) -> FloatArray:
+        """The Gauss-Newton step x = -H^-1 g, node-major (n k,), zero at the held node."""
+        x = -self.factorization.solve(self.pattern.gather(self.gradient))
+        return np.asarray(self.pattern.expand(x), dtype=np.float64)
+
+
+def factor_edge_system(
+    i: IntArray,
+    j: IntArray,
+    n: int,
+    Ai: FloatArray,
+    Aj: FloatArray,
+    weight: FloatArray,
+    residual: FloatArray,
+    fixed: int | None,
+    solver: Solver = "auto",
+    ordering: Ordering = "auto",
+    what: str = "system",
+    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
+) -> EdgeSystem:
+    """The normal equations of the edge terms ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s
+    unknowns held at zero, assembled directly into the reduced, fill-reducing-ordered pattern
+    of the graph (cached) and factored. `fixed` None holds nothing; `extra_normal` = (dH, dg),
+    node-major (n k), is added (GPS rows)."""
+    k = Ai.shape[2]
+    backend = resolve_solver(solver)
+    fixed_node = -1 if fixed is None else fixed
+    order = ordering if backend == "cholmod" else "natural"
+    pattern = block_pattern(i, j, n, k, fixed_node, order)
+    H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
+    g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
+    key: bytes | None = pattern.key
+    if extra_normal is not None:
+        dH, dg = extra_normal
+        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
+    return EdgeSystem(pattern, fact, g)
+
+
 def solve_edge_system(
     i: IntArray,
     j: IntArray,
@@ -108,23 +159,10 @@ def solve_edge_system(
     what: str = "system",
     extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
 ) -> FloatArray:
-    """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of the edge terms
-    ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s unknowns held at zero, assembled directly
-    into the reduced, fill-reducing-ordered pattern of the graph (cached). `fixed` None holds
-    nothing; `extra_normal` = (dH, dg), node-major (n k), is added (GPS rows)."""
-    k = Ai.shape[2]
-    backend = resolve_solver(solver)
-    fixed_node = -1 if fixed is None else fixed
-    order = ordering if backend == "cholmod" else "natural"
-    pattern = block_pattern(i, j, n, k, fixed_node, order)
-    H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
-    g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
-    key: bytes | None = pattern.key
-    if extra_normal is not None:
-        dH, dg = extra_normal
-        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
-    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
-    return np.asarray(pattern.expand(-fact.solve(pattern.gather(g))), dtype=np.float64)
+    """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of `factor_edge_system`."""
+    return factor_edge_system(
+        i, j, n, Ai, Aj, weight, residual, fixed, solver, ordering, what, extra_normal
+    ).step()
 
 
 def solve_fixed(

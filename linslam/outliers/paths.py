@@ -174,9 +174,7 @@ def join(left: IntArray, right: IntArray) -> tuple[IntArray, IntArray]:
     """(li, ri): every pair of positions with left[li] == right[ri] (a vectorised equi-join)."""
     order = np.argsort(right, kind="stable")
     ordered = right[order]
-    # the runs of equal keys of the sorted array (what np.unique would find, without sorting
-    # again)
-    first = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(ordered) else order
+    first = run_starts(ordered)  # what np.unique would find, without sorting again
     count = np.diff(np.r_[first, len(ordered)])
     keys = ordered[first]
     slot = np.minimum(np.searchsorted(keys, left), max(len(keys) - 1, 0))
@@ -188,12 +186,17 @@ def join(left: IntArray, right: IntArray) -> tuple[IntArray, IntArray]:
     return li, order[np.repeat(lo, cnt) + offset]
 
 
+def run_starts(sorted_keys: IntArray) -> IntArray:
+    """Positions where each run of equal keys of a sorted array begins."""
+    if len(sorted_keys) == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+
+
 def group_rank(sorted_keys: IntArray) -> IntArray:
     """Position of each entry within its run of equal keys (the keys sorted)."""
     n = len(sorted_keys)
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    starts = run_starts(sorted_keys)
     sizes = np.diff(np.r_[starts, n])
     return np.arange(n) - np.repeat(starts, sizes)
 
@@ -294,22 +297,23 @@ def node_frontier(adj: Adjacency, n: int, depth: int) -> list[Level]:
     return levels
 
 
+def _walk(levels: list[Level], depth: int, index: IntArray, field: str) -> list[IntArray]:
+    """`field` ("hop" or "node") of each step of the depth-`depth` paths `index`, in order."""
+    out = []
+    for d in range(depth - 1, -1, -1):
+        out.append(getattr(levels[d], field)[index])
+        index = levels[d].parent[index]
+    return out[::-1]
+
+
 def path_hops(levels: list[Level], depth: int, index: IntArray) -> list[IntArray]:
     """The half-edges, from the start, of the depth-`depth` paths `index`."""
-    hops = []
-    for d in range(depth - 1, -1, -1):
-        hops.append(levels[d].hop[index])
-        index = levels[d].parent[index]
-    return hops[::-1]
+    return _walk(levels, depth, index, "hop")
 
 
 def path_nodes(levels: list[Level], depth: int, index: IntArray) -> list[IntArray]:
     """The nodes after the start of the depth-`depth` paths `index`, in order."""
-    nodes = []
-    for d in range(depth - 1, -1, -1):
-        nodes.append(levels[d].node[index])
-        index = levels[d].parent[index]
-    return nodes[::-1]
+    return _walk(levels, depth, index, "node")
 
 
 def _empty() -> Alternatives:

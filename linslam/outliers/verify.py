@@ -122,30 +122,19 @@ def verify_unsupported(
 ) -> Verification:
     """The test of the module docstring for the edges `tested` of `graph`, against the graph
     of the `kept` edges (connected when `graph` is; `SolverInputError` when it is not)."""
-    from linslam.linear.refine import edge_gradient, edge_normal_blocks
-    from linslam.linear.sparse_solve import factorize, resolve_solver
-    from linslam.linear.structure import block_pattern
+    from linslam.linear.refine import factor_edge_system
 
     t0 = time.perf_counter()
     require_connected(graph, 'outlier removal (outlier_unsupported="verify")')
     sub = graph.with_edges(kept)
     poses = verified_estimate(sub)
-    n = sub.n_poses
     e, A_i, A_j = se2.residual_jacobians(poses[sub.i], poses[sub.j], sub.measurement)
-    backend = resolve_solver("auto")
-    anchor = sub.anchor
-    pattern = block_pattern(
-        sub.i, sub.j, n, 3, anchor, "auto" if backend == "cholmod" else "natural"
+    system = factor_edge_system(
+        sub.i, sub.j, sub.n_poses, A_i, A_j, sub.information, e, sub.anchor,
+        what="outlier verification: the verified graph's Gauss-Newton system",
     )
-    H = pattern.matrix(edge_normal_blocks(A_i, A_j, sub.information))
-    fact = factorize(
-        H, backend, "outlier verification: the verified graph's Gauss-Newton system",
-        preordered=backend == "cholmod", pattern_key=pattern.key,
-    )
-    g = edge_gradient(sub.i, sub.j, A_i, A_j, sub.information, e, n)
-    step = pattern.expand(-fact.solve(pattern.gather(g))).reshape(-1, 3)
     cost = graph_cost(sub, poses)
-    stepped = se2.compose(poses, se2.exp(step))
+    stepped = se2.compose(poses, se2.exp(system.step().reshape(-1, 3)))
     cost_stepped = graph_cost(sub, stepped)
     if cost_stepped < cost:
         poses, cost = stepped, cost_stepped
@@ -153,7 +142,8 @@ def verify_unsupported(
         poses[graph.i[tested]], poses[graph.j[tested]], graph.measurement[tested]
     )
     S = relative_covariances(
-        J_i, J_j, graph.i[tested], graph.j[tested], fact.solve, pattern.index
+        J_i, J_j, graph.i[tested], graph.j[tested], system.factorization.solve,
+        system.pattern.index,
     ) + np.linalg.inv(graph.information[tested])
     stat = np.einsum("ka,ka->k", r, np.linalg.solve(S, r[:, :, None])[:, :, 0])
     threshold = float(chi2_distribution.ppf(1.0 - alpha, 3))

@@ -1,9 +1,9 @@
 """Re-choose linear-best: f/f* against the best-known optimum and ATE, generated and real graphs.
 
 `python -m experiments.choose_linear_best` runs the grid of `best_preset()`'s docstring
-(axis_length x edge_variance x refinement) on 8 generated graphs (manhattan and intel-like,
-seeds 0-1, noise spread 1 and 4) and the three real files, prints one line per combination
-and writes experiments/results/choose_linear_best.json. Times are taken by
+(axis_length x edge_variance x refinement: `REFINEMENTS`) on 8 generated graphs (manhattan
+and intel-like, seeds 0-1, noise spread 1 and 4) and the three real files, prints one line
+per combination and writes experiments/results/choose_linear_best.json. Times are taken by
 `python -m experiments.bench --variants`, not here.
 """
 
@@ -40,11 +40,27 @@ def geomean(x: list[float]) -> float:
     return float(np.exp(np.mean(np.log(x))))
 
 
+#: refinement labels: "linear"; gnK: K exact Gauss-Newton steps; pcgK: K truncated steps of
+#: `gauss_newton_cg_iterations` (10) CG iterations with the block preconditioner; reuseK: one
+#: exact step, then K - 1 steps of CG preconditioned by its factor (`linslam.linear.truncated`);
+#: "@C" sets the CG iterations (reuse2@5); "+pos" adds the final position solve
+REFINEMENTS = ("linear", "gn1", "gn2", "pcg1", "pcg2", "reuse2@5", "gn1+pos", "gn2+pos",
+               "pcg1+pos", "pcg2+pos")
+
+SOLVERS = {"gn": "direct", "pcg": "pcg", "reuse": "reuse"}
+
+
 def config_of(L: float, variance: str, refinement: str) -> LinearConfig:
+    steps, final, _ = refinement.partition("+pos")
+    label, _, cg = steps.partition("@")
+    kind = label.rstrip("0123456789")
     return LinearConfig(
         axis_length=L, equation_form="division_free", edge_variance=variance,  # type: ignore[arg-type]
         position_refinement="linear" if refinement == "linear" else "gauss-newton",
-        gauss_newton_steps=2 if refinement == "gn2" else 1,
+        gauss_newton_steps=1 if refinement == "linear" else int(label[len(kind):]),
+        gauss_newton_solver=SOLVERS.get(kind, "direct"),  # type: ignore[arg-type]
+        gauss_newton_cg_iterations=int(cg) if cg else 10,
+        final_position_solve=bool(final),
     )
 
 
@@ -54,7 +70,7 @@ def main() -> None:
         named = graphs()
         optima = {name: best_known_optimum(g) for name, g in named}
         grid = itertools.product([30, 100, 300, 1000], ["paper", "propagated"],
-                                 ["linear", "gn1", "gn2"])
+                                 REFINEMENTS)
         for L, variance, refinement in grid:
             row: dict[str, Any] = {"L": L, "var": variance, "ref": refinement}
             for name, g in named:

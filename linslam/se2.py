@@ -51,7 +51,7 @@ def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> FloatArray:
     )
 
 
-def _sinc_terms(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+def sinc_terms(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(sin(t)/t, (1 - cos(t))/t), with their series near t = 0."""
     small = np.abs(theta) < 1e-5
     t = np.where(small, 1.0, theta)
@@ -66,17 +66,27 @@ def log(T: ArrayLike) -> FloatArray:
     """SE(2) logarithm (v_x, v_y, omega), as `gtsam.Pose2.Logmap`."""
     p = np.asarray(T, dtype=np.float64)
     w = wrap_angle(p[..., 2])
-    a, b = _sinc_terms(w)
+    a, b = sinc_terms(w)
     det = a * a + b * b  # V = [[a, -b], [b, a]], V^-1 = [[a, b], [-b, a]] / det
     vx = (a * p[..., 0] + b * p[..., 1]) / det
     vy = (-b * p[..., 0] + a * p[..., 1]) / det
     return np.stack([vx, vy, w], axis=-1)
 
 
+def log_translation_inverse(omega: FloatArray) -> FloatArray:
+    """V(omega)^-1, shape (..., 2, 2): Log maps a pose (t, omega) to (V(omega)^-1 t, omega), so
+    for a fixed angle the translation part of Log is linear in t. V^-1 = [[a, b], [-b, a]] / det
+    with a = sin(w)/w, b = (1 - cos w)/w, det = a^2 + b^2: a scaled rotation."""
+    w = wrap_angle(omega)
+    a, b = sinc_terms(w)
+    det = a * a + b * b
+    return np.stack([np.stack([a, b], -1), np.stack([-b, a], -1)], -2) / det[..., None, None]
+
+
 def exp(xi: ArrayLike) -> FloatArray:
     """SE(2) exponential of (v_x, v_y, omega), as `gtsam.Pose2.Expmap`."""
     v = np.asarray(xi, dtype=np.float64)
-    a, b = _sinc_terms(v[..., 2])
+    a, b = sinc_terms(v[..., 2])
     x = a * v[..., 0] - b * v[..., 1]
     y = b * v[..., 0] + a * v[..., 1]
     return np.stack([x, y, wrap_angle(v[..., 2])], axis=-1)
@@ -214,9 +224,46 @@ def residual_jacobians(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(e, J_i, J_j) of the edge residual e = Log(z^-1 T_i^-1 T_j), each Jacobian (m, 3, 3)
     with respect to right perturbations T <- T Exp(xi) (GTSAM's BetweenFactorPose2):
-    de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1)."""
-    T_ij = between(T_w_i, T_w_j)
-    e = log(between(z, T_ij))
-    J_j = right_jacobian_inverse(e)
-    J_i = -J_j @ adjoint(inverse(T_ij))
+    de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1).
+
+    Written out per component (the composition `log(between(z, between(T_i, T_j)))`,
+    `right_jacobian_inverse`, `adjoint(inverse(T_ij))` and a batched 3 x 3 product, which the
+    tests keep as the reference, costs several times more): with Jr^-1(e) = [[B, u], [0, 1]]
+    and Ad(T_ij^-1) = [[R_ij^T, w], [0, 1]], J_i = -[[B R_ij^T, B w + u], [0, 1]].
+    """
+    ci, si = np.cos(T_w_i[:, 2]), np.sin(T_w_i[:, 2])
+    dx, dy = T_w_j[:, 0] - T_w_i[:, 0], T_w_j[:, 1] - T_w_i[:, 1]
+    tx, ty = ci * dx + si * dy, -si * dx + ci * dy  # T_ij's translation
+    theta_ij = T_w_j[:, 2] - T_w_i[:, 2]
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    ux, uy = tx - z[:, 0], ty - z[:, 1]
+    ex, ey = cz * ux + sz * uy, -sz * ux + cz * uy  # translation of z^-1 T_ij
+    w = wrap_angle(theta_ij - z[:, 2])
+    a, b = sinc_terms(w)
+    det = a * a + b * b
+    vx, vy = (a * ex + b * ey) / det, (-b * ex + a * ey) / det  # Log's V^-1 t
+    e = np.stack([vx, vy, w], axis=-1)
+    # Jr(e)'s last column (c, d as in right_jacobian), then Jr^-1 = [[B, -B col], [0, 1]]
+    small = np.abs(w) < 1e-4
+    ws = np.where(small, 1.0, w)
+    w2 = w * w
+    cc = np.where(small, w / 6.0 - w * w2 / 120.0, (ws - np.sin(ws)) / ws**2)
+    dd = np.where(small, 0.5 - w2 / 24.0, (1.0 - np.cos(ws)) / ws**2)
+    col_x, col_y = vx * cc - vy * dd, vx * dd + vy * cc
+    b00, b01, b10, b11 = a / det, -b / det, b / det, a / det
+    u0, u1 = -(b00 * col_x + b01 * col_y), -(b10 * col_x + b11 * col_y)
+    J_j = np.zeros((len(w), 3, 3))
+    J_j[:, 0, 0], J_j[:, 0, 1], J_j[:, 0, 2] = b00, b01, u0
+    J_j[:, 1, 0], J_j[:, 1, 1], J_j[:, 1, 2] = b10, b11, u1
+    J_j[:, 2, 2] = 1.0
+    # T_ij^-1 = (x', y', -theta_ij) with (x', y') = -R_ij^T t; Ad's last column is (y', -x')
+    cij, sij = np.cos(theta_ij), np.sin(theta_ij)
+    xp, yp = -(cij * tx + sij * ty), -(-sij * tx + cij * ty)
+    J_i = np.empty_like(J_j)
+    J_i[:, 0, 0], J_i[:, 0, 1] = -(b00 * cij - b01 * sij), -(b00 * sij + b01 * cij)
+    J_i[:, 1, 0], J_i[:, 1, 1] = -(b10 * cij - b11 * sij), -(b10 * sij + b11 * cij)
+    J_i[:, 0, 2] = -(b00 * yp - b01 * xp + u0)
+    J_i[:, 1, 2] = -(b10 * yp - b11 * xp + u1)
+    J_i[:, 2, 0] = J_i[:, 2, 1] = 0.0
+    J_i[:, 2, 2] = -1.0
     return e, J_i, J_j

@@ -59,7 +59,7 @@ from linslam.linear.gps import (
     similarity_to_fixes,
     weight_calibration,
 )
-from linslam.linear.refine import gauss_newton_step, refine_positions_linear
+from linslam.linear.refinement import refine_estimate
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
 from linslam.linear.sparse_solve import (
@@ -362,41 +362,15 @@ def finish_linear(
 
     t = time.perf_counter()
     diagnostics: dict = {}
-    iterations = 0
-    cost: float | None = None  # GTSAM's objective at the final poses, when a step computed it
     message = f"rho = {rho:.6g} ({scale_message})"
     if gps is not None:
         message += "; " + gps.summary()
-    if config.position_refinement in ("linear", "gauss-newton"):
-        positions = refine_positions_linear(
-            graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows,
-            ordering=config.ordering,
-        )
-    poses = se2.from_complex(positions, np.exp(1j * theta))
-    if config.position_refinement == "gauss-newton":
-        alphas: list[float] = []
-        before: float | None = None
-        after: float | None = None
-        for _ in range(config.gauss_newton_steps):
-            poses, cost_in, after, alpha = gauss_newton_step(
-                graph, poses, fixed_anchor, config.solver, extra=rows,
-                ordering=config.ordering, cost_before=after,
-            )
-            before = cost_in if before is None else before
-            alphas.append(alpha)
-            if alpha == 0:  # no step lowered the cost: the next would start from the same point
-                break
-        accepted = alphas[0] > 0
-        iterations = len(alphas)
-        if rows is None:  # with GPS rows the step's objective includes them
-            cost = after
-        diagnostics.update(
-            gn_cost_before=before, gn_cost_after=after, gn_accepted=accepted, gn_step=alphas[0],
-            gn_steps=alphas,
-        )
-        steps = ", ".join(f"x{a:g}" for a in alphas)
-        message += f"; Gauss-Newton steps {steps}" if accepted else "; Gauss-Newton step rejected"
-        message += f" (cost {before:.6g} -> {after:.6g})"
+    refined = refine_estimate(graph, config, theta, positions, anchor, fixed_anchor, rows)
+    # refined.cost: GTSAM's objective at the final poses, when a step computed it
+    poses, cost, iterations = refined.poses, refined.cost, refined.iterations
+    diagnostics.update(refined.diagnostics)
+    if refined.message:
+        message += "; " + refined.message
     phases["refinement"] = time.perf_counter() - t
 
     if gps is not None:

@@ -19,6 +19,7 @@ ScaleTerms = Literal["J1+J2", "J1", "J2", "none"]
 RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 AnchorChoice = Literal["graph", "center"]
+GaussNewtonSolver = Literal["direct", "pcg", "reuse"]
 SolverName = Literal["auto", "cholmod", "scipy"]
 OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
@@ -72,18 +73,36 @@ class LinearConfig(OutlierKnobs):
     with the reflection fix R = V diag(1, det(V U^T)) U^T. "direct": arg(p_ix - p_i)."""
 
     position_refinement: PositionRefinement = "none"
-    """Steps after the paper's method (beyond the paper). "none": positions from the virtual
-    points. "linear": a second sparse linear solve for all positions given the recovered
-    rotations, p_j - p_i = R_i t_ij weighted by the translation block of the information
-    (conditioned on the rotation residual), anchor fixed. "gauss-newton": "linear", then one
-    Gauss-Newton step of the full SE(2) problem (GTSAM's objective) linearised at that
-    estimate, halved until it lowers the objective (at most 10 times, else not taken)."""
+    """Steps after the paper's method (beyond the paper; `linslam.linear.refinement`). "none":
+    positions from the virtual points. "linear": a second sparse linear solve for all
+    positions given the recovered rotations, the exact minimiser of GTSAM's objective over the
+    positions with the rotations held (Log's translation part V(omega)^-1 R_z^T (R_i^T (p_j -
+    p_i) - t_z) is linear in p for fixed angles), anchor fixed. "gauss-newton": "linear", then
+    `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each halved until it
+    lowers the objective (at most 10 times, else not taken)."""
 
     gauss_newton_steps: int = 1
     """With position_refinement "gauss-newton": how many Gauss-Newton steps (each relinearised,
     refactored and halved as described there) follow the linear position solve (beyond the
     paper). On manhattan.g2o one step from L = 300 leaves f/f* = 1.027 and a second gives
     1.0000."""
+
+    final_position_solve: bool = False
+    """With position_refinement "gauss-newton": after the steps, solve the positions once more
+    given the final rotations (the "linear" solve; beyond the paper). With the rotations held it
+    is exact, so it never raises the objective; one Gauss-Newton step leaves f/f* = 1.027 on
+    manhattan.g2o, and this solve after it 1.0000."""
+
+    gauss_newton_solver: GaussNewtonSolver = "direct"
+    """How each Gauss-Newton step's 3n x 3n normal equations are solved (beyond the paper).
+    "direct": factored (CHOLMOD or SuperLU), the exact step. "pcg": at most
+    `gauss_newton_cg_iterations` conjugate-gradient iterations preconditioned by the linear
+    position solve's factor and a factor of the rotation block (`linslam.linear.truncated`),
+    a truncated step at a fraction of the factorization's cost. "reuse": the first step
+    factored, each later one by CG preconditioned with that factor."""
+
+    gauss_newton_cg_iterations: int = 10
+    """With gauss_newton_solver "pcg": the CG iterations per Gauss-Newton step."""
 
     eps_thres: float = 1e-9
     """epsilon_thres of Procedures 2-3, in the measurement's length unit: a virtual point j_x or
@@ -187,6 +206,10 @@ class LinearConfig(OutlierKnobs):
         if not (isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 1):
             raise ValueError(f"gauss_newton_steps must be an integer >= 1, got "
                              f"{self.gauss_newton_steps!r}")
+        if not (isinstance(self.gauss_newton_cg_iterations, int)
+                and self.gauss_newton_cg_iterations >= 1):
+            raise ValueError(f"gauss_newton_cg_iterations must be an integer >= 1, got "
+                             f"{self.gauss_newton_cg_iterations!r}")
         if self.anchor is not None and self.anchor < 0:
             raise ValueError(f"anchor must be a pose index >= 0, got {self.anchor!r}")
         if self.delta_req < 0 or self.f_max < 0:
@@ -197,7 +220,8 @@ class LinearConfig(OutlierKnobs):
         if not self.gps_eps_thres >= 0:
             raise ValueError(f"gps_eps_thres must be >= 0, got {self.gps_eps_thres!r}")
         for name, options in (("gps_mode", GpsMode), ("gps_weighting", GpsWeighting),
-                              ("gps_projection", GpsProjection)):
+                              ("gps_projection", GpsProjection),
+                              ("gauss_newton_solver", GaussNewtonSolver)):
             if getattr(self, name) not in get_args(options):
                 raise ValueError(f"{name} must be one of {', '.join(get_args(options))}, "
                                  f"got {getattr(self, name)!r}")
@@ -267,6 +291,7 @@ def best_preset() -> LinearConfig:
         edge_variance="propagated",
         position_refinement="gauss-newton",
         gauss_newton_steps=1,
+        final_position_solve=True,
     )
 
 

@@ -28,6 +28,7 @@ absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothin
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -37,6 +38,7 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
+from linslam.linear.laplacian import is_isotropic, translation_laplacian, translation_weights
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, resolve_solver
 from linslam.linear.structure import BlockPattern, Ordering, block_pattern
 from linslam.types import ComplexArray, FloatArray, IntArray
@@ -190,25 +192,91 @@ def refine_positions_linear(
 ) -> ComplexArray:
     """Positions (complex, (n,)) given the rotations `theta`, anchor position fixed (with
     `anchor` None, nothing is fixed and `anchor_position` is only the linearisation point)."""
-    n = graph.n_poses
+    return position_system(graph, theta, anchor, anchor_position, solver, extra, ordering)[0]
+
+
+@dataclass(frozen=True)
+class PositionEquations:
+    """The position solve's edge terms: residual_e = M_e (p_j - p_i) + c_e, weight I_tt,e (its
+    value at p = constant is c_e)."""
+
+    M: FloatArray
+    """(m, 2, 2) V(omega)^-1 Rz^T R_i^T, a scaled rotation (1 / sqrt(det)) R."""
+    c: FloatArray
+    """(m, 2) -V(omega)^-1 Rz^T t_z + I_tt^-1 I_tr omega."""
+    weight: FloatArray
+    """(m, 2, 2) the translation information I_tt."""
+    det: FloatArray
+    """(m,) det V(omega) = a^2 + b^2 (`se2.sinc_terms`)."""
+
+
+def position_equations(graph: PoseGraph, theta: FloatArray) -> PositionEquations:
+    """GTSAM's objective over the positions with the rotations `theta` held, as linear terms."""
     z = graph.measurement
     info = graph.information
     I_tt = info[:, :2, :2]
     e_r = se2.wrap_angle(theta[graph.j] - theta[graph.i] - z[:, 2])
-    shift = np.linalg.solve(I_tt, info[:, :2, 2:3])[:, :, 0] * e_r[:, None]
-    Rz_T = np.swapaxes(rotation_matrices(z[:, 2]), 1, 2)
-    M = Rz_T @ np.swapaxes(rotation_matrices(theta[graph.i]), 1, 2)
-    # residual = M (p_j - p_i) + c, linear in p; evaluated at p = anchor everywhere (so that the
-    # fixed anchor's contribution is in c) it is c_e = -Rz^T t_z + shift
-    c = -np.einsum("mab,mb->ma", Rz_T, z[:, :2]) + shift
+    # I_tt^-1 I_tr e_r, the 2 x 2 inverse written out
+    det_tt = I_tt[:, 0, 0] * I_tt[:, 1, 1] - I_tt[:, 0, 1] * I_tt[:, 1, 0]
+    I_tr = info[:, :2, 2]
+    shift = np.stack([I_tt[:, 1, 1] * I_tr[:, 0] - I_tt[:, 0, 1] * I_tr[:, 1],
+                      I_tt[:, 0, 0] * I_tr[:, 1] - I_tt[:, 1, 0] * I_tr[:, 0]], -1)
+    shift *= (e_r / det_tt)[:, None]
+    # V^-1 Rz^T and V^-1 Rz^T R_i^T are scaled rotations: V^-1 = s R(psi) with
+    # (s cos psi, s sin psi) = (a, -b) / det, det = a^2 + b^2 (`se2.log_translation_inverse`)
+    a, b = se2.sinc_terms(e_r)
+    det = a * a + b * b
+    scale = 1.0 / np.sqrt(det)
+    psi = np.arctan2(-b, a)
+    M = scale[:, None, None] * rotation_matrices(psi - z[:, 2] - theta[graph.i])
+    VRz_T = scale[:, None, None] * rotation_matrices(psi - z[:, 2])
+    c = -np.einsum("mab,mb->ma", VRz_T, z[:, :2]) + shift
+    return PositionEquations(M, c, I_tt, det)
+
+
+def position_system(
+    graph: PoseGraph,
+    theta: FloatArray,
+    anchor: int | None,
+    anchor_position: complex,
+    solver: Solver = "auto",
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
+) -> tuple[ComplexArray, EdgeSystem | None]:
+    """`refine_positions_linear`'s positions and its factored 2n system (world-frame positions,
+    which `linslam.linear.truncated` can reuse as a preconditioner).
+
+    With no `extra` rows, an anchor and isotropic translation information (I_tt = w I, as in
+    city10000) the same least-squares problem is solved by the n x n weighted graph Laplacian
+    instead, for x and y at once: M = V^-1 Rz^T R_i^T is a scaled rotation, so
+    |M (p_j - p_i) + c|^2 weighted w I is (w / det) |p_j - p_i + det M^T c|^2 (no 2n system is
+    then factored; None is returned in its place).
+    """
+    n = graph.n_poses
+    info = graph.information
+    eq = position_equations(graph, theta)
+    M, c, I_tt, det = eq.M, eq.c, eq.weight, eq.det
+    if extra is None and anchor is not None and is_isotropic(info):
+        # |M d + c|^2 w = (w / det) |d + det M^T c|^2, M being (1 / sqrt(det)) R
+        weight = translation_weights(info) / det
+        laplacian = translation_laplacian(graph, anchor, solver, ordering, weight)
+        wd = np.einsum("mba,mb->ma", M, c)  # (w / det) det M^T c = w M^T c
+        wd *= translation_weights(info)[:, None]
+        gradient = np.stack([
+            np.bincount(graph.j, wd[:, k], n) - np.bincount(graph.i, wd[:, k], n) for k in (0, 1)
+        ], axis=1)
+        pattern = laplacian.pattern
+        step = pattern.expand(-laplacian.solve(pattern.gather(gradient)))
+        return anchor_position + step[:, 0] + 1j * step[:, 1], None
     extra_normal = None
     if extra is not None:
         extra_normal = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
-    step = solve_edge_system(
+    system = factor_edge_system(
         graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement",
         extra_normal,
     )
-    return anchor_position + step[0::2] + 1j * step[1::2]
+    step = system.step()
+    return anchor_position + step[0::2] + 1j * step[1::2], system
 
 
 def gauss_newton_delta(
@@ -220,12 +288,23 @@ def gauss_newton_delta(
     ordering: Ordering = "auto",
 ) -> FloatArray:
     """The Gauss-Newton step xi (n, 3) at `poses` (T_k <- T_k Exp(xi_k)), zero at the anchor."""
+    return gauss_newton_system(graph, poses, anchor, solver, extra, ordering).step().reshape(-1, 3)
+
+
+def gauss_newton_system(
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int | None,
+    solver: Solver = "auto",
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
+) -> EdgeSystem:
+    """The factored Gauss-Newton system at `poses` (3 unknowns per node, anchor held)."""
     e, Ai, Aj = se2.residual_jacobians(poses[graph.i], poses[graph.j], graph.measurement)
-    step = solve_edge_system(
+    return factor_edge_system(
         graph.i, graph.j, graph.n_poses, Ai, Aj, graph.information, e, anchor, solver,
         ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
     )
-    return step.reshape(-1, 3)
 
 
 def gauss_newton_step(
@@ -237,15 +316,20 @@ def gauss_newton_step(
     extra: PositionRows | None = None,
     ordering: Ordering = "auto",
     cost_before: float | None = None,
+    delta_at: Callable[[FloatArray], FloatArray] | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
 
     The step is kept only when it lowers the cost; after `halvings` failed halvings the
     poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
-    when the caller has it.
+    when the caller has it. `delta_at(poses)` replaces the exact step (`gauss_newton_delta`)
+    by another descent direction (`linslam.linear.truncated`).
     """
-    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
+    if delta_at is None:
+        delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
+    else:
+        delta = delta_at(poses)
 
     def cost(T: FloatArray) -> float:
         c = graph_cost(graph, T)

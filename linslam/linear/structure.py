@@ -19,6 +19,7 @@ import hashlib
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
+from functools import cache, cached_property
 from typing import Literal, TypeVar
 
 import numpy as np
@@ -109,6 +110,14 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto")
     return _ORDERINGS.store(key, np.asarray(factor.P(), dtype=np.int64))
 
 
+@cache
+def triangle(k: int) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
+    """(rows, cols, off-diagonal) of `np.triu_indices(2k)`: the order of `BlockPattern`'s
+    upper-triangle entries."""
+    rows, cols = np.triu_indices(2 * k)
+    return rows, cols, rows != cols
+
+
 @dataclass(frozen=True, eq=False)
 class BlockPattern:
     """The reduced normal matrix of a system with k unknowns per node, one node fixed, its
@@ -152,9 +161,8 @@ class BlockPattern:
         rounding-level asymmetry and imaginary diagonals, which CHOLMOD refuses as not positive
         definite, and one triangle mirrored is exactly Hermitian.
         """
-        B = np.asarray(blocks)
-        rows, cols = np.triu_indices(2 * self.k)
-        return self.upper_matrix(B[:, rows, cols])
+        rows, cols, _ = triangle(self.k)
+        return self.upper_matrix(np.asarray(blocks)[:, rows, cols])
 
     def upper_matrix(self, upper: NDArray) -> sp.csc_matrix:
         """The normal matrix from the upper triangles (m, k (2k + 1)) of the per-edge blocks, in
@@ -163,19 +171,21 @@ class BlockPattern:
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
         length = self.nnz + 1
-        rows, cols = np.triu_indices(2 * self.k)
-        off = rows != cols
-        real = np.ascontiguousarray(U.real)
-        data = np.bincount(self.scatter.ravel(), real.ravel(), length)
-        data += np.bincount(self.mirror.ravel(), real[:, off].ravel(), length)
+        off = triangle(self.k)[2]
+        both = np.concatenate([U, U[:, off]], axis=1)  # (m, 4 k^2): entries, then mirrors
+        data = np.bincount(self.targets, both.real.ravel(), length)
         if np.iscomplexobj(U):
-            imag = np.ascontiguousarray(U.imag)
-            imag[:, ~off] = 0.0
-            data = data + 1j * (
-                np.bincount(self.scatter.ravel(), imag.ravel(), length)
-                - np.bincount(self.mirror.ravel(), imag[:, off].ravel(), length)
-            )
+            imag = both.imag
+            imag[:, : U.shape[1]][:, ~off] = 0.0
+            imag[:, U.shape[1]:] *= -1.0
+            data = data + 1j * np.bincount(self.targets, imag.ravel(), length)
         return sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
+
+    @cached_property
+    def targets(self) -> IntArray:
+        """`scatter` and `mirror` side by side, raveled: the data position of every entry of
+        `upper_matrix`'s (m, 4 k^2) layout."""
+        return np.ascontiguousarray(np.concatenate([self.scatter, self.mirror], axis=1).ravel())
 
     def gather(self, full: NDArray) -> NDArray:
         """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""

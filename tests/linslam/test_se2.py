@@ -208,3 +208,30 @@ def test_residual_jacobians_match_finite_differences_of_right_perturbations(A, B
     num_j = numeric_jacobian(lambda d: residual(a, se2.compose(b, se2.exp(d))), np.zeros(3))
     assert np.allclose(J_i[0], num_i, atol=1e-5 * (1 + np.abs(num_i).max()))
     assert np.allclose(J_j[0], num_j, atol=1e-5)
+
+
+def test_residual_jacobians_equal_their_composition_from_the_primitives():
+    rng = np.random.default_rng(7)
+    m = 500
+    Ti = np.column_stack([rng.normal(0, 20, (m, 2)), rng.uniform(-np.pi, np.pi, m)])
+    Tj = np.column_stack([rng.normal(0, 20, (m, 2)), rng.uniform(-np.pi, np.pi, m)])
+    noise = rng.normal(0, 0.3, (m, 3))
+    noise[:20] *= 1e-7  # the series branch near e_theta = 0
+    z = se2.compose(se2.between(Ti, Tj), se2.exp(noise))
+    T_ij = se2.between(Ti, Tj)
+    e_ref = se2.log(se2.between(z, T_ij))
+    J_j_ref = se2.right_jacobian_inverse(e_ref)
+    J_i_ref = -J_j_ref @ se2.adjoint(se2.inverse(T_ij))
+    e, J_i, J_j = se2.residual_jacobians(Ti, Tj, z)
+    np.testing.assert_allclose(e, e_ref, atol=1e-12)
+    np.testing.assert_allclose(J_j, J_j_ref, atol=1e-12)
+    np.testing.assert_allclose(J_i, J_i_ref, atol=1e-10 * np.abs(J_i_ref).max())
+
+
+def test_log_translation_inverse_is_logs_translation_part():
+    rng = np.random.default_rng(8)
+    T = np.column_stack([rng.normal(0, 5, (200, 2)), rng.uniform(-np.pi, np.pi, 200)])
+    T[:10, 2] *= 1e-7  # the series branch
+    V_inv = se2.log_translation_inverse(T[:, 2])
+    np.testing.assert_allclose(np.einsum("mab,mb->ma", V_inv, T[:, :2]), se2.log(T)[:, :2],
+                               atol=1e-12)

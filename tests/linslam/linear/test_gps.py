@@ -342,14 +342,17 @@ def test_later_stages_include_the_gps_rows():
     from linslam.linear.refine import rotation_matrices
 
     z = g.measurement
-    M = np.swapaxes(rotation_matrices(z[:, 2]), 1, 2) @ np.swapaxes(
+    # Log's translation part V(omega)^-1 Rz^T (R_i^T (p_j - p_i) - t_z), linear in p
+    V_inv = se2.log_translation_inverse(theta[g.j] - theta[g.i] - z[:, 2])
+    M = V_inv @ np.swapaxes(rotation_matrices(z[:, 2]), 1, 2) @ np.swapaxes(
         rotation_matrices(theta[g.i]), 1, 2)
     n = g.n_poses
     J = np.zeros((2 * g.n_edges, 2 * n))
     for e in range(g.n_edges):
         J[2 * e : 2 * e + 2, 2 * g.j[e] : 2 * g.j[e] + 2] = M[e]
         J[2 * e : 2 * e + 2, 2 * g.i[e] : 2 * g.i[e] + 2] = -M[e]
-    b = np.einsum("mab,mb->ma", np.swapaxes(rotation_matrices(z[:, 2]), 1, 2), z[:, :2]).ravel()
+    b = np.einsum("mab,mb->ma", V_inv @ np.swapaxes(rotation_matrices(z[:, 2]), 1, 2),
+                  z[:, :2]).ravel()
     Wl = np.kron(np.eye(g.n_edges), np.eye(2)) * 0
     for e in range(g.n_edges):
         Wl[2 * e : 2 * e + 2, 2 * e : 2 * e + 2] = g.information[e, :2, :2]

@@ -55,18 +55,35 @@ def test_linear_refinement_is_exact_on_noise_free_data():
 
 
 def conditional_residuals(graph, theta, xy):
-    """The refinement's whitened residuals written out directly, edge by edge."""
+    """The refinement's whitened residuals written out directly, edge by edge: GTSAM's residual
+    e = Log(z^-1 T_i^-1 T_j) at the poses (xy, theta), its translation part completed with the
+    rotation part through the information's cross term."""
     out = []
     for e in range(graph.n_edges):
         i, j = graph.i[e], graph.j[e]
         z, info = graph.measurement[e], graph.information[e]
-        Ri = se2.to_matrix([0, 0, theta[i]])[:2, :2]
-        Rz = se2.to_matrix([0, 0, z[2]])[:2, :2]
-        e_t = Rz.T @ (Ri.T @ (xy[j] - xy[i]) - z[:2])
-        e_r = se2.wrap_angle(theta[j] - theta[i] - z[2])
-        r = e_t + np.linalg.solve(info[:2, :2], info[:2, 2]) * e_r
+        T_i, T_j = np.array([*xy[i], theta[i]]), np.array([*xy[j], theta[j]])
+        res = se2.log(se2.between(z, se2.between(T_i, T_j)))
+        r = res[:2] + np.linalg.solve(info[:2, :2], info[:2, 2]) * res[2]
         out.append(np.linalg.cholesky(info[:2, :2]).T @ r)
     return np.concatenate(out)
+
+
+def dense_position_solve(graph, theta, anchor):
+    """The positions minimising `conditional_residuals` with the anchor at 0 (dense lstsq)."""
+    n = graph.n_poses
+    free = [k for k in range(n) if k != anchor]
+    xy0 = np.zeros((n, 2))
+    r0 = conditional_residuals(graph, theta, xy0)
+    J = np.zeros((len(r0), 2 * len(free)))
+    for c, (k, a) in enumerate((k, a) for k in free for a in range(2)):
+        xy = xy0.copy()
+        xy[k, a] = 1.0
+        J[:, c] = conditional_residuals(graph, theta, xy) - r0  # the residual is affine
+    x, *_ = np.linalg.lstsq(J, -r0, rcond=None)
+    ref = np.zeros(n, dtype=complex)
+    ref[free] = x[0::2] + 1j * x[1::2]
+    return ref
 
 
 def test_linear_refinement_minimises_the_conditional_objective():
@@ -75,20 +92,28 @@ def test_linear_refinement_minimises_the_conditional_objective():
     n = 15
     g = tree_with_chords(n, 12, rng, information=correlated_information(rng, 26), noise_rng=rng)
     theta = g.truth[:, 2] + rng.normal(0, 0.05, n)
-    anchor = 4
-    p = refine_positions_linear(g, theta, anchor, 0j)
-    free = [k for k in range(n) if k != anchor]
-    xy0 = np.zeros((n, 2))
-    r0 = conditional_residuals(g, theta, xy0)
-    J = np.zeros((len(r0), 2 * len(free)))
-    for c, (k, a) in enumerate((k, a) for k in free for a in range(2)):
-        xy = xy0.copy()
-        xy[k, a] = 1.0
-        J[:, c] = conditional_residuals(g, theta, xy) - r0  # the residual is affine
-    x, *_ = np.linalg.lstsq(J, -r0, rcond=None)
-    ref = np.zeros(n, dtype=complex)
-    ref[free] = x[0::2] + 1j * x[1::2]
-    assert np.abs(p - ref).max() < 1e-9
+    p = refine_positions_linear(g, theta, 4, 0j)
+    assert np.abs(p - dense_position_solve(g, theta, 4)).max() < 1e-9
+
+
+def test_linear_refinement_is_gtsams_minimum_over_the_positions():
+    """With the rotations held, the positions are a stationary point of GTSAM's objective
+    (central differences of `graph_cost` in each coordinate), even with large rotation
+    residuals where Log's V(omega)^-1 matters."""
+    rng = np.random.default_rng(4)
+    n = 20
+    g = tree_with_chords(n, 15, rng, information=correlated_information(rng, 34), noise_rng=rng)
+    theta = g.truth[:, 2] + rng.normal(0, 0.3, n)
+    p = refine_positions_linear(g, theta, 0, complex(*g.truth[0, :2]))
+    poses = se2.from_complex(p, np.exp(1j * theta))
+    h = 1e-6
+    for k in range(1, n):
+        for a in range(2):
+            plus, minus = poses.copy(), poses.copy()
+            plus[k, a] += h
+            minus[k, a] -= h
+            slope = (graph_cost(g, plus) - graph_cost(g, minus)) / (2 * h)
+            assert abs(slope) < 1e-5 * (1 + graph_cost(g, poses))
 
 
 def gtsam_delta(graph, poses, anchor):

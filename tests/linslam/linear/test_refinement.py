@@ -1,0 +1,85 @@
+"""The configured refinement: position solve, Gauss-Newton steps, final position solve."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from linslam import se2
+from linslam.cost import graph_cost
+from linslam.linear.backend import solve_linear
+from linslam.linear.config import LinearConfig, best_preset
+from linslam.linear.gps import gps_equations
+from linslam.linear.refine import refine_positions_linear
+from linslam.linear.refinement import refine_estimate
+from tests.linslam.linear.builders import tree_with_chords
+from tests.linslam.linear.test_gps import with_gps
+from tests.linslam.linear.test_refine import correlated_information
+
+
+def rough_start(seed: int, n: int = 40, chords: int = 40, rotation_noise: float = 0.15):
+    rng = np.random.default_rng(seed)
+    g = tree_with_chords(n, chords, rng, information=correlated_information(rng, n - 1 + chords),
+                         noise_rng=rng)
+    theta = g.truth[:, 2] + rng.normal(0.0, rotation_noise, n)
+    positions = se2.position_complex(g.truth) + rng.normal(0, 0.3, n) + 1j * rng.normal(0, 0.3, n)
+    return g, theta, positions
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_final_position_solve_never_raises_the_cost(seed):
+    g, theta, positions = rough_start(seed)
+    base = dataclasses.replace(best_preset(), final_position_solve=False)
+    one = refine_estimate(g, base, theta, positions, 0, 0, None)
+    final = refine_estimate(g, dataclasses.replace(base, final_position_solve=True), theta,
+                            positions, 0, 0, None)
+    assert one.cost is not None and final.cost is not None
+    assert final.cost <= one.cost
+    assert final.cost == pytest.approx(graph_cost(g, final.poses), rel=1e-12)
+    # it is the exact position solve at the Gauss-Newton step's rotations
+    np.testing.assert_allclose(se2.wrap_angle(final.poses[:, 2] - one.poses[:, 2]), 0, atol=1e-12)
+    if final.diagnostics["final_position_kept"]:
+        p = refine_positions_linear(g, one.poses[:, 2], 0, complex(*one.poses[0, :2]))
+        np.testing.assert_allclose(final.poses[:, 0] + 1j * final.poses[:, 1], p, atol=1e-12)
+
+
+def test_none_and_linear_take_no_gauss_newton_step():
+    g, theta, positions = rough_start(9)
+    none = refine_estimate(g, LinearConfig(), theta, positions, 0, 0, None)
+    np.testing.assert_allclose(se2.wrap_angle(none.poses[:, 2] - theta), 0, atol=1e-12)
+    assert none.iterations == 0
+    np.testing.assert_allclose(none.poses[:, 0] + 1j * none.poses[:, 1], positions, atol=1e-12)
+    linear = refine_estimate(g, LinearConfig(position_refinement="linear"), theta, positions, 0,
+                             0, None)
+    assert linear.iterations == 0 and linear.cost is None and not linear.diagnostics
+    np.testing.assert_allclose(linear.poses[:, 0] + 1j * linear.poses[:, 1],
+                               refine_positions_linear(g, theta, 0, positions[0]), atol=1e-12)
+
+
+def test_the_final_position_solve_with_absolute_gps_rows():
+    rng = np.random.default_rng(12)
+    g = with_gps(tree_with_chords(30, 20, rng, noise_rng=rng), 30.0, 120.0, every=4)
+    cfg = dataclasses.replace(best_preset(), gps_mode="absolute")
+    rows = gps_equations(g, cfg).rows
+    assert rows is not None
+    theta = g.truth[:, 2] + rng.normal(0.0, 0.1, g.n_poses)
+    start = se2.position_complex(g.truth)
+    base = refine_estimate(g, dataclasses.replace(cfg, final_position_solve=False), theta, start,
+                           0, None, rows)
+    final = refine_estimate(g, cfg, theta, start, 0, None, rows)
+
+    def objective(T):
+        return graph_cost(g, T) + rows.cost(T[:, 0] + 1j * T[:, 1])
+
+    assert objective(final.poses) <= objective(base.poses)
+    assert final.cost is None  # the rows' objective is not the edges' cost
+
+
+def test_best_preset_recovers_noise_free_graphs_exactly():
+    rng = np.random.default_rng(5)
+    g = tree_with_chords(40, 40, rng, information=correlated_information(rng, 79))
+    est = solve_linear(g, best_preset())
+    assert est.cost is not None and est.cost < 1e-16
+    assert "final_position_kept" in est.diagnostics

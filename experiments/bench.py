@@ -10,7 +10,8 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
   fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the
-  Gauss-Newton step or with a second one (`--variants`, the time-budget neighbours).
+  Gauss-Newton step, without the final position solve, with a second step, or with the step
+  by preconditioned conjugate gradients (`--variants`, the time-budget neighbours).
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
@@ -232,7 +233,9 @@ def bench_graph(
 #: linear-best's neighbours under the time budget (`--variants`)
 VARIANTS = (
     ("linear-best@linear", {"position_refinement": "linear"}),
+    ("linear-best@gn1", {"final_position_solve": "false"}),
     ("linear-best@gn2", {"gauss_newton_steps": "2"}),
+    ("linear-best@pcg", {"gauss_newton_solver": "pcg"}),
 )
 
 

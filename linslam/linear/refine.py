@@ -1,16 +1,20 @@
-"""Position refinements after the paper's method (BEYOND THE PAPER; `position_refinement`).
+"""Position refinements after the paper's method (BEYOND THE PAPER; `position_refinement`; the
+sequence is `linslam.linear.refinement`'s).
 
 "linear": given the rotations theta_i recovered by Procedure 9, the positions solve a second
 sparse linear least-squares problem, one 2-vector equation per edge,
 
-    R(theta_z)^T (R(theta_i)^T (p_j - p_i) - t_ij) + I_tt^-1 I_tr e_r = 0,   weight I_tt,
+    V(e_r)^-1 R(theta_z)^T (R(theta_i)^T (p_j - p_i) - t_z) + I_tt^-1 I_tr e_r = 0,  weight I_tt,
 
-which is GTSAM's objective 0.5 e^T I e with the rotations held fixed, to first order: e_t is
-the translation residual in the measured frame (where the information is expressed), e_r =
-wrap(theta_j - theta_i - theta_z) is fixed, and completing the square over e_t gives the shift
-I_tt^-1 I_tr e_r (zero for block-diagonal information). The anchor's position is fixed.
+which is GTSAM's objective 0.5 e^T I e with the rotations held fixed, exactly: with e_r =
+wrap(theta_j - theta_i - theta_z) fixed, the translation part of e = Log(z^-1 T_i^-1 T_j) is
+V(e_r)^-1 times the translation residual in the measured frame (`se2.log_translation_inverse`),
+linear in p, and completing the square over it gives the shift I_tt^-1 I_tr e_r (zero for
+block-diagonal information). The anchor's position is fixed. (Without V^-1, the first-order
+form this module used before, the solve after a Gauss-Newton step could raise the objective:
+on manhattan.g2o from f/f* 1.027 to 1.10, where the exact solve gives 1.0000.)
 
-"gauss-newton": then one Gauss-Newton step of the full SE(2) problem, e = Log(z^-1 T_i^-1 T_j)
+"gauss-newton": then Gauss-Newton steps of the full SE(2) problem, e = Log(z^-1 T_i^-1 T_j)
 with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1)
 (the Jacobians of GTSAM's BetweenFactorPose2), anchor fixed. A full step can overshoot when the
 linear estimate's rotations are far off, so the step is halved until GTSAM's objective

@@ -3,10 +3,11 @@
 `normal_matrix(A, w)` forms the Hermitian positive (semi)definite A^H W A; `factorize` factors
 it with CHOLMOD (scikit-sparse; complex Hermitian matrices are factored directly) when it is
 importable or asked for, else with SuperLU (`scipy.sparse.linalg.splu`, symmetric mode). The
-matrix is first scaled to unit diagonal (Jacobi), so the factor's pivots lie in (0, 1] whatever
-the equation weights; both back-ends refuse a singular or numerically rank-deficient matrix
-with a `SolverError`: CHOLMOD by its not-positive-definite error, both by a pivot below
-`PIVOT_MIN`.
+conditioning test reads the pivots of the matrix scaled to unit diagonal (Jacobi), which lie in
+(0, 1] whatever the equation weights: SuperLU factors that scaled copy, CHOLMOD the matrix
+itself, whose LDL^T pivots divided by the diagonal are the scaled matrix's; both back-ends
+refuse a singular or numerically rank-deficient matrix with a `SolverError`: CHOLMOD by its
+not-positive-definite error, both by a pivot below `PIVOT_MIN`.
 
 CHOLMOD's symbolic analysis (the fill-reducing ordering and the elimination tree) depends only
 on the pattern, so it is cached by a digest of the pattern (and the dtype and ordering): a
@@ -148,26 +149,29 @@ def factorize(
         raise SolverError(f"{what} is rank-deficient: {int(np.sum(diag <= 0))} unknowns appear in "
                           "no equation with a positive weight")
     M.sort_indices()
-    M_unit, s = unit_diagonal(M, diag)
     if backend == "cholmod":
         assert _cholmod is not None
         method = "natural" if preordered else ("amd" if ordering == "auto" else ordering)
-        mode = "auto" if M_unit.shape[0] > SUPERNODAL_ABOVE else "simplicial"
-        key = (pattern_key or pattern_digest(M_unit), M_unit.dtype.kind, method, mode)
+        mode = "auto" if M.shape[0] > SUPERNODAL_ABOVE else "simplicial"
+        key = (pattern_key or pattern_digest(M), M.dtype.kind, method, mode)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", _cholmod.CholmodWarning)
                 symbolic = _SYMBOLIC.fetch(key)
                 if symbolic is None:
                     symbolic = _SYMBOLIC.store(
-                        key, _cholmod.analyze(M_unit, mode=mode, ordering_method=method)
+                        key, _cholmod.analyze(M, mode=mode, ordering_method=method)
                     )
-                factor = symbolic.cholesky(M_unit)  # type: ignore[attr-defined]
+                factor = symbolic.cholesky(M)  # type: ignore[attr-defined]
         except (_cholmod.CholmodNotPositiveDefiniteError, _cholmod.CholmodWarning) as err:
             raise SolverError(f"{what} is rank-deficient (CHOLMOD: {err})") from None
-        pivots = np.abs(factor.D())
-        solve_unit = factor.solve_A
+        # the unit-diagonal matrix S M S (S = diag(M)^-1/2) has the factor S L S^-1 and the
+        # pivots D / diag(M) (in the factor's order): no scaled copy of M is needed
+        order = np.arange(M.shape[0]) if method == "natural" else np.asarray(factor.P())
+        min_pivot = float((np.abs(factor.D()) / diag[order]).min())
+        solve_matrix = factor.solve_A
     else:
+        M_unit, s = unit_diagonal(M, diag)
         try:
             lu = spla.splu(
                 M_unit,
@@ -177,18 +181,21 @@ def factorize(
             )
         except RuntimeError as err:
             raise SolverError(f"{what} is rank-deficient (SuperLU: {err})") from None
-        pivots = np.abs(lu.U.diagonal())
+        min_pivot = float(np.abs(lu.U.diagonal()).min())
         solve_unit = lu.solve
-    min_pivot = float(pivots.min())
+
+        def solve_matrix(b: NDArray) -> NDArray:
+            scale = s if b.ndim == 1 else s[:, None]
+            return np.asarray(scale * solve_unit(scale * b))
+
     if not min_pivot > PIVOT_MIN:
         raise SolverError(
             f"{what} is numerically rank-deficient (smallest pivot {min_pivot:.2e} of the "
             f"unit-diagonal matrix <= {PIVOT_MIN:g})"
         )
+    dtype = M.dtype
 
     def solve(b: NDArray) -> NDArray:
-        b = np.asarray(b, dtype=np.result_type(b, M_unit.dtype))
-        scale = s if b.ndim == 1 else s[:, None]
-        return scale * solve_unit(scale * b)
+        return np.asarray(solve_matrix(np.asarray(b, dtype=np.result_type(b, dtype))))
 
     return Factorization(backend, solve, min_pivot)

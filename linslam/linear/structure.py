@@ -19,14 +19,14 @@ import hashlib
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
-from functools import cache, cached_property
+from functools import cache
 from typing import Literal, TypeVar
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from linslam.types import IntArray
+from linslam.types import IntArray, SparseIndexArray
 
 Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 """Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
@@ -118,6 +118,16 @@ def triangle(k: int) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
     return rows, cols, rows != cols
 
 
+@cache
+def mirrored(k: int) -> tuple[IntArray, IntArray]:
+    """`BlockPattern.targets`' column layout: (columns of the upper-triangle entries (m,
+    k (2k + 1)), flat positions in a 2k x 2k block) of each of its 4 k^2 entries, the upper
+    triangle then each off-diagonal entry again, for its mirror."""
+    rows, cols, off = triangle(k)
+    columns = np.concatenate([np.arange(len(rows)), np.flatnonzero(off)])
+    return columns, (rows * 2 * k + cols)[columns]
+
+
 @dataclass(frozen=True, eq=False)
 class BlockPattern:
     """The reduced normal matrix of a system with k unknowns per node, one node fixed, its
@@ -132,17 +142,15 @@ class BlockPattern:
     index: IntArray
     """(n k,): position of each unknown (node-major, k per node) in the reduced system, -1 for
     the fixed node's."""
-    indptr: IntArray
+    indptr: SparseIndexArray
     """CSC column pointers of the full symmetric pattern (size + 1,)."""
-    indices: IntArray
+    indices: SparseIndexArray
     """CSC row indices, sorted within each column."""
-    scatter: IntArray
-    """(m, k (2k + 1)): the data position of each upper-triangle entry of the edges' 2k x 2k
-    blocks (`np.triu_indices(2k)` order), nnz for the entries on the fixed node (dropped)."""
-    mirror: IntArray
-    """(m, k (2k - 1)): the data position of the mirror image below the diagonal of each
-    off-diagonal upper-triangle entry (the same order, diagonal entries skipped); nnz for
-    dropped ones."""
+    targets: IntArray
+    """(m 4 k^2,) raveled from (m, 4 k^2): the data position of each upper-triangle entry of
+    the edges' 2k x 2k blocks (`np.triu_indices(2k)` order), then of the mirror image below the
+    diagonal of each off-diagonal one (same order, diagonal skipped); nnz for entries on the
+    fixed node (dropped)."""
     key: bytes
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
 
@@ -161,31 +169,28 @@ class BlockPattern:
         rounding-level asymmetry and imaginary diagonals, which CHOLMOD refuses as not positive
         definite, and one triangle mirrored is exactly Hermitian.
         """
-        rows, cols, _ = triangle(self.k)
-        return self.upper_matrix(np.asarray(blocks)[:, rows, cols])
+        B = np.asarray(blocks)
+        return self._scatter(np.take(B.reshape(len(B), -1), mirrored(self.k)[1], axis=1))
 
     def upper_matrix(self, upper: NDArray) -> sp.csc_matrix:
         """The normal matrix from the upper triangles (m, k (2k + 1)) of the per-edge blocks, in
         `np.triu_indices(2k)` order, real or complex: each entry is scattered to its place and,
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
-        U = np.asarray(upper)
+        return self._scatter(np.take(np.asarray(upper), mirrored(self.k)[0], axis=1))
+
+    def _scatter(self, both: NDArray) -> sp.csc_matrix:
+        """The matrix from `targets`' (m, 4 k^2) layout: the upper-triangle entries, then the
+        off-diagonal ones again for their mirrors (conjugated here)."""
         length = self.nnz + 1
-        off = triangle(self.k)[2]
-        both = np.concatenate([U, U[:, off]], axis=1)  # (m, 4 k^2): entries, then mirrors
         data = np.bincount(self.targets, both.real.ravel(), length)
-        if np.iscomplexobj(U):
-            imag = both.imag
-            imag[:, : U.shape[1]][:, ~off] = 0.0
-            imag[:, U.shape[1]:] *= -1.0
+        if np.iscomplexobj(both):
+            n_up, off = self.k * (2 * self.k + 1), triangle(self.k)[2]
+            imag = np.ascontiguousarray(both.imag)
+            imag[:, :n_up][:, ~off] = 0.0
+            imag[:, n_up:] *= -1.0
             data = data + 1j * np.bincount(self.targets, imag.ravel(), length)
         return sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
-
-    @cached_property
-    def targets(self) -> IntArray:
-        """`scatter` and `mirror` side by side, raveled: the data position of every entry of
-        `upper_matrix`'s (m, 4 k^2) layout."""
-        return np.ascontiguousarray(np.concatenate([self.scatter, self.mirror], axis=1).ravel())
 
     def gather(self, full: NDArray) -> NDArray:
         """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""
@@ -224,36 +229,58 @@ class BlockPattern:
 def block_index(perm: IntArray, k: int, fixed: int) -> IntArray:
     """Reduced position of every node-major unknown: nodes in `perm` order, k each, the fixed
     node's -1."""
-    n = len(perm)
+    return expand_rank(node_rank(perm, fixed), k)
+
+
+def node_rank(perm: IntArray, fixed: int) -> IntArray:
+    """(n,) each node's position in the `perm` order with node `fixed` removed, -1 for it."""
     order = perm[perm != fixed] if fixed >= 0 else perm
-    rank = np.full(n, -1, dtype=np.int64)
+    rank = np.full(len(perm), -1, dtype=np.int64)
     rank[order] = np.arange(len(order))
+    return rank
+
+
+def expand_rank(rank: IntArray, k: int) -> IntArray:
+    """(n k,) the reduced position of every node-major unknown, k per node, -1 for a node of
+    rank -1."""
     index = (k * rank)[:, None] + np.arange(k)[None, :]
     index[rank < 0] = -1
-    return index.reshape(-1)
+    return np.asarray(index.reshape(-1), dtype=np.int64)
 
 
-def block_pattern(
-    i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "auto"
-) -> BlockPattern:
-    """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure.
+@dataclass(frozen=True, eq=False)
+class NodePattern:
+    """The reduced, permuted node-level pattern of a graph with one node held, which every
+    `BlockPattern` of the graph (k = 1, 2, 3) expands."""
 
-    The pattern is the node graph's (reduced, permuted) pattern with every entry expanded to a
-    dense k x k block, so it is computed from the node-level pattern arithmetically: one
-    `np.unique` over the 4 m node pairs, not over the m (2k)^2 unknown pairs (on a
-    100,000-pose graph 0.06 s for k = 3, against 1.4 s).
-    """
-    key = (edges_key(i, j, n), k, fixed, ordering)
-    hit = _PATTERNS.fetch(key)
+    rank: IntArray
+    """(n,) each node's position in the reduced order, -1 for the held node."""
+    q: IntArray
+    """(m, 2, 2) the node-level data position of each edge's (end, end) pair, -1 when either
+    end is held."""
+    rows: IntArray
+    """Node-level CSC row indices (sorted within each column)."""
+    ptr: IntArray
+    """(N + 1,) node-level CSC column pointers."""
+
+    @property
+    def size(self) -> int:
+        return int(len(self.ptr) - 1)
+
+
+_NODE_PATTERNS: LRU[NodePattern] = LRU()
+
+
+def node_pattern(i: IntArray, j: IntArray, n: int, fixed: int, ordering: Ordering) -> NodePattern:
+    """The node-level pattern of edges (i, j) in `node_ordering`, node `fixed` removed (-1:
+    none): one `np.unique` over the 4 m node pairs, cached by the structure."""
+    key = (edges_key(i, j, n), fixed, ordering)
+    hit = _NODE_PATTERNS.fetch(key)
     if hit is not None:
         return hit
-    perm = node_ordering(i, j, n, ordering)
-    index = block_index(perm, k, fixed)
+    rank = node_rank(node_ordering(i, j, n, ordering), fixed)
+    N = int(np.count_nonzero(rank >= 0))
     i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
-    rank = index[::k] // k  # reduced node rank, -1 for the fixed node
-    size = int(np.count_nonzero(index >= 0))
-    N = size // k
-    # node level: the entries (r, c) of every edge's 2 x 2 node block, and every diagonal
     ends = np.stack([rank[i], rank[j]], axis=1)  # (m, 2)
     r_node = np.broadcast_to(ends[:, :, None], (len(i), 2, 2))
     c_node = np.broadcast_to(ends[:, None, :], (len(i), 2, 2))
@@ -263,31 +290,64 @@ def block_pattern(
     uniq, inverse = np.unique(lin, return_inverse=True)
     q = np.full((len(i), 2, 2), -1, dtype=np.int64)
     q[valid] = inverse[: int(valid.sum())]
-    node_rows = uniq % N
     counts = np.bincount(uniq // N, minlength=N)
-    node_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return _NODE_PATTERNS.store(key, NodePattern(rank, q, uniq % N, ptr))
+
+
+def block_pattern(
+    i: IntArray, j: IntArray, n: int, k: int, fixed: int, ordering: Ordering = "auto"
+) -> BlockPattern:
+    """The `BlockPattern` of edges (i, j) with k unknowns per node, cached by the structure.
+
+    The pattern is the node graph's (reduced, permuted) pattern with every entry expanded to a
+    dense k x k block, so it is computed from the node-level pattern (`node_pattern`, shared by
+    every k) arithmetically, never from the m (2k)^2 unknown pairs (on a 100,000-pose graph
+    0.06 s for k = 3, against 1.4 s).
+    """
+    key = (edges_key(i, j, n), k, fixed, ordering)
+    hit = _PATTERNS.fetch(key)
+    if hit is not None:
+        return hit
+    nodes = node_pattern(i, j, n, fixed, ordering)
+    rank, q, node_rows, node_ptr = nodes.rank, nodes.q, nodes.rows, nodes.ptr
+    a = np.arange(k)
+    index = expand_rank(rank, k)
+    N = nodes.size
+    size = k * N
+    counts = np.diff(node_ptr)
     # block level: column (c, b) holds, for each node row r of node column c in order, the
     # rows k r + a; entry (r, a; c, b) sits at k^2 ptr[c] + k t + b k count[c] + a, t the
     # position of r in column c
     col_counts = np.repeat(k * counts, k)
     indptr = np.concatenate([[0], np.cumsum(col_counts)]).astype(np.int64)
     nnz = int(indptr[-1])
-    a = np.arange(k)
     expanded = (k * node_rows[:, None] + a).reshape(-1)  # node column c's rows, k each
-    column = np.repeat(np.arange(size), col_counts)
-    indices = expanded[np.arange(nnz) - indptr[column] + k * node_ptr[column // k]]
+    start = k * node_ptr[np.arange(size) // k] - indptr[:-1]  # per block column
+    indices = expanded[np.arange(nnz) + np.repeat(start, col_counts)]
     # every edge's 2k x 2k block, (end, component) by (end, component), ends (i, j)
+    ends = np.stack([rank[np.asarray(i)], rank[np.asarray(j)]], axis=1)
     col_node = np.maximum(ends, 0)[:, None, :]  # (m, 1, 2): the node column of each pair
     base = k * k * node_ptr[col_node] + k * (q - node_ptr[col_node])  # (m, 2, 2)
-    stride = (k * counts[np.maximum(ends, 0)])[:, None, None, :, None]  # (m, 1, 1, 2, 1)
-    pos = base[:, :, None, :, None] + a[:, None, None] + stride * a  # (m, 2, k, 2, k)
-    full = np.where(q[:, :, None, :, None] >= 0, pos, nnz).reshape(len(i), 4 * k * k)
-    up_r, up_c = np.triu_indices(2 * k)
-    off = up_r != up_c
-    scatter = np.take(full, up_r * 2 * k + up_c, axis=1)
-    mirror = np.take(full, up_c[off] * 2 * k + up_r[off], axis=1)
+    stride = k * counts[np.maximum(ends, 0)]  # (m, 2): the rows of each end's block column
+    # entry (row, col) of the 2k x 2k block, row = k end_r + a, col = k end_c + b, sits at
+    # base[end_r, end_c] + a + stride[end_c] b: the upper triangle, then the mirrors
+    up_r, up_c, off = triangle(k)
+    rows = np.concatenate([up_r, up_c[off]])
+    cols = np.concatenate([up_c, up_r[off]])
+    end_r, end_c = rows // k, cols // k
+    targets = base[:, end_r, end_c] + rows % k + stride[:, end_c] * (cols % k)  # (m, 4 k^2)
+    np.putmask(targets, q[:, end_r, end_c] < 0, nnz)
+    targets = targets.reshape(-1)
+    # SciPy keeps int32 indices while they fit and would convert int64 ones on every matrix
+    csc_indptr: SparseIndexArray = indptr.astype(np.int32)
+    csc_indices: SparseIndexArray = indices.astype(np.int32)
+    if nnz >= np.iinfo(np.int32).max:
+        csc_indptr, csc_indices = indptr.astype(np.int64), indices.astype(np.int64)
     digest = hashlib.blake2b(key[0] + repr(key[1:]).encode(), digest_size=16).digest()
-    pattern = BlockPattern(n, k, fixed, index, indptr, indices, scatter, mirror, digest)
+    pattern = BlockPattern(
+        n, k, fixed, index, csc_indptr, csc_indices, np.asarray(targets, dtype=np.int64), digest
+    )
     return _PATTERNS.store(key, pattern)
 
 
@@ -296,5 +356,6 @@ def clear_caches() -> None:
     from linslam.linear.sparse_solve import clear_symbolic_cache
 
     _ORDERINGS.clear()
+    _NODE_PATTERNS.clear()
     _PATTERNS.clear()
     clear_symbolic_cache()

@@ -48,7 +48,8 @@ HOW_CHOSEN = (
     "per edge kind, and the truth hides a 0.1-1 m gap that the best-known optimum shows. It "
     "was re-chosen (issue 11, `best_preset()`'s docstring, "
     "`experiments/results/choose_linear_best.json`) by f/f* against the best-known optimum on "
-    "generated and real graphs within a time budget: L = 300 with the propagated variance. "
+    "generated and real graphs within a time budget: L = 300 with the propagated variance, "
+    "one Gauss-Newton step and a final exact position solve at its rotations. "
     "The `presets` part below scores the old and new presets against both yardsticks.")
 
 MECHANISM = (

@@ -15,7 +15,8 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
-the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl) while timing.
+the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl) while timing,
+and the garbage collector is run before and held off during each timed call, as `timeit` does.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
 (`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
 start that reached it), ATE against that optimum and, on generated graphs,
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import resource
 import statistics
@@ -145,10 +147,16 @@ def time_contenders(
                          "estimate": est}
     for _ in range(repeats):
         for c, method, config in prepared:
-            t = time.perf_counter()
-            est = method.solve(graph, config)
+            gc.collect()  # as timeit does: no collection of earlier runs' garbage mid-timing
+            gc.disable()
+            try:
+                t = time.perf_counter()
+                est = method.solve(graph, config)
+                elapsed = time.perf_counter() - t
+            finally:
+                gc.enable()
             r = runs[c.label]
-            r["total"].append(time.perf_counter() - t)
+            r["total"].append(elapsed)
             r["setup"].append(est.setup_s)
             r["solve"].append(est.solve_s)
             r["estimate"] = est

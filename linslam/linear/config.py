@@ -1,7 +1,8 @@
 """`LinearConfig`: every choice of the linear back-end as a named knob, and its two presets.
 
-`paper_preset()` is the paper's method as written. `best_preset()` is the combination a sweep
-over generated graphs found most accurate (see its docstring for how it was chosen).
+`paper_preset()` is the paper's method as written. `best_preset()` is the combination a grid over
+generated and real graphs found most accurate near a time budget (see its docstring for how it
+was chosen and where it leaves the budget).
 """
 
 from __future__ import annotations
@@ -234,51 +235,56 @@ def paper_preset() -> LinearConfig:
 
 
 def best_preset() -> LinearConfig:
-    """The most accurate combination of knobs within a time budget (beyond the paper).
+    """The most accurate combination of knobs, near a time budget (beyond the paper).
 
     Rule (issue 11): among the combinations whose time is within 2x of `linear-paper`'s on
     the same graph, the most accurate by f/f* against the best-known optimum
     (`linslam.optimum`) and ATE against the truth (generated graphs) or against that optimum
     (real files). Graphs: 8 generated (manhattan 3500 and intel-like 1728 poses, seeds 0-1,
     per-edge noise spread 1 and 4) plus intel, manhattan and city10000. Grid: axis_length
-    (30, 100, 300, 1000) x edge_variance ("paper", "propagated") x refinement ("linear"; one
-    Gauss-Newton step; two), division-free equations, J1 + J2, SVD rotations; the earlier sweep
-    (experiments/results/sweep_linear.csv.gz) had already ruled out L <= 10 and the paper form
-    with refinement. Record: `python -m experiments.choose_linear_best`
+    (30, 100, 300, 1000) x edge_variance ("paper", "propagated") x refinement (the position
+    solve alone; one or two exact Gauss-Newton steps; truncated conjugate-gradient steps, with
+    the block preconditioner or reusing the first step's factor; each Gauss-Newton variant with
+    or without the final position solve), division-free equations, J1 + J2, SVD rotations; the
+    earlier sweep (experiments/results/sweep_linear.csv.gz) had already ruled out L <= 10 and
+    the paper form with refinement. Record: `python -m experiments.choose_linear_best`
     (experiments/results/choose_linear_best.json).
 
     Figures (f/f* on intel / manhattan / city10000; generated: geometric mean and worst f/f*,
-    geometric mean of ATE / ATE(optimum) against the truth):
-    - this preset, L = 300, "propagated", one Gauss-Newton step: 1.0005 / 1.027 / 1.0027;
-      generated 1.069, worst 1.162, ATE 1.001. ATE against the optimum 0.0008 / 0.0045 /
-      0.0029 m (LAGO: 0.017 / 0.246 / 0.0047 m).
-    - the same with "linear" only: 1.051 / 1.164 / 1.193; generated 1.144, worst 1.433, ATE
-      1.081 (ATE against the optimum 0.053 / 0.21 / 0.20 m).
-    - with two Gauss-Newton steps: 1.0000 / 1.0000 / 1.0000; generated 1.016, worst 1.136,
-      ATE 0.996.
-    - the previous preset (L = 30, "paper" variance, one step): 1.0005 / 1.804 / 1.0035;
-      generated 1.183, worst 2.07 (manhattan.g2o's L = 30 failure, 1.1 m against the optimum,
-      goes with L >= 100 and "propagated" variances: 0.0045 m).
-    L = 100-1000 are within 0.1 % of each other on the generated graphs; "propagated" beats
-    "paper" clearly once a Gauss-Newton step follows (1.069 against 1.19).
+    geometric mean and worst of ATE / ATE(optimum) against the truth; ATE against the optimum
+    on the real files, LAGO's being 0.017 / 0.246 / 0.0047 m):
+    - this preset, L = 300, "propagated", one Gauss-Newton step, then the final position solve:
+      1.0000 / 1.0000 / 1.0000; generated 1.017, worst 1.144, ATE 1.000 (worst 1.073);
+      0.00025 / 0.0010 / 0.00044 m.
+    - without the final position solve (the previous preset): 1.0005 / 1.027 / 1.0027;
+      generated 1.069, worst 1.162, ATE 1.001 (worst 1.080); 0.0008 / 0.0045 / 0.0029 m.
+    - "linear" only: 1.051 / 1.065 / 1.193; generated 1.143, worst 1.433, ATE 1.081 (worst
+      2.16); 0.053 / 0.21 / 0.20 m (since the position solve is exact, manhattan's 1.164
+      became 1.065).
+    - two Gauss-Newton steps and the final solve: 1.0000 on all three; generated 1.004, worst
+      1.036, ATE 0.996; 1.3e-5 / 4.1e-5 / 1.5e-5 m.
+    - truncated steps (`gauss_newton_solver = "pcg"`, 10 CG iterations), one step and the
+      final solve: 1.0012 / 1.0013 / 1.0015; generated 1.005, worst 1.017, but ATE 1.056
+      (worst 2.06) and 0.035 / 0.16 / 0.034 m: CG leaves the long-wavelength error that costs
+      little in f and much in ATE; two truncated steps 1.0004 / 1.0006 / 1.0001, ATE 1.038
+      (worst 1.89). "reuse" (a factored step, then CG with its factor) does no better (ATE
+      1.041).
+    - L = 100 and 1000 are within 0.1 % of L = 300; the "paper" variance fails manhattan.g2o
+      with every refinement (1.49-1.64 after Gauss-Newton steps, 0.2 m).
 
-    Time, as a multiple of linear-paper's on intel / manhattan / city10000 (one process,
-    medians, BLAS pinned to one thread, on a 2-core machine shared with other jobs at load
-    15-17, so noisy), in three runs: this preset 1.91 / 2.14 / 2.09x, 2.41 / 2.43 / 2.46x and
-    2.62 / 2.50 / 2.96x (the baseline of that time); "linear" only 1.04 /
-    1.08 / 1.09x, 1.67 / 1.29 / 1.29x and 0.91 / 1.04 / 1.28x; two steps 3.34 / 2.75 / 3.28x
-    in the interleaved run of the candidates alone (the bench runs put it at 1.9-3.3x, below
-    one step on some graphs: noise; a second step costs one more 3n factorization). After
-    Procedure 9 became a closed form and the normal matrices an upper-triangle assembly, on the
-    quiet machine (load 0.8-1.4), in two runs: this preset 2.39 / 2.24 / 2.58x and 2.42 / 2.54 /
-    2.49x (the committed experiments/bench_baseline.json), "linear" only 1.73 / 1.28 / 1.56x
-    and 1.65 / 1.59 / 1.43x, two steps 3.85 / 2.87 / 4.03x and 3.43 / 3.71 / 3.73x. Strictly,
-    only "linear" stays within 2x; one Gauss-Newton step exceeds the budget by 0-50 %
-    depending on the run. We chose it over "linear", whose f/f* is 5-19 % worse on the real
-    files and whose ATE against the optimum is worse than LAGO's on intel and city10000 (0.053
-    and 0.20 m against 0.017 and 0.0047 m): the budget is the rule's, the deviation is
-    reported. Set `gauss_newton_steps=2` for f/f* = 1.0000 on the real files, or
-    `position_refinement=linear` to keep the budget strictly.
+    Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
+    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians):
+    this preset 2.53 / 2.86 / 2.56x; without the final position solve 2.24 / 2.23 / 2.33x;
+    "linear" only 1.47 / 1.40 / 1.26x; two steps and the final solve 3.4-4.0x. Strictly, only
+    "linear" stays within 2x: every Gauss-Newton variant costs one more factorization of the
+    3n x 3n system, which alone takes about as long as linear-paper's whole solve. We chose
+    the final position solve over the rule's "linear" and over the previous preset: it reaches
+    the optimum on the three real files (f/f* 1.0000, the issue's target <= 1.01) with ATE
+    against the optimum 10-250x below LAGO's, for one 2n x 2n position factorization more (an
+    n x n Laplacian one when the translation information is isotropic, as in city10000 and
+    the generated families); the budget is the rule's, the deviation is reported. Set
+    `gauss_newton_steps=2` for generated graphs too, or `position_refinement=linear` to keep
+    the budget strictly.
 
     The earlier preset (L = 30, the paper's scalar variance) was metres off on manhattan.g2o
     (1.14 m against 0.005 m with L >= 100 and propagated variances); the `knobs` experiment

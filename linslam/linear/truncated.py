@@ -11,18 +11,30 @@ from factors that are cheap or already there:
   is T^T H_pos T with T = diag(R(theta_i)) and H_pos the linear position solve's matrix (up to
   Jr^-1(e), the identity at zero residual), and T^T S T preconditions it for any S ~ H_pos^-1:
   the graph's isotropic translation Laplacian (`laplacian_preconditioner`; it does not change
-  with the rotations, so it serves every step, and it is H_pos itself when the information is
-  isotropic) or, with GPS rows, the position solve's own factor (`factor_preconditioner`, which
-  includes the rows; it was factored at the first step's rotations);
+  with the rotations, so it serves every step, and it is H_pos itself at zero rotation
+  residual when the information is isotropic) or, with GPS rows, the position solve's own
+  factor (`factor_preconditioner`, which includes the rows; it was factored at the first
+  step's rotations);
 - rotations: a factor of H's own rotation block (n x n, the node graph's pattern: its symbolic
   analysis is cached like every other system's).
 
+`gauss_newton_solver = "reuse"` factors the first step exactly and preconditions the CG of every
+later step with that factor instead.
+
 Every iterate of CG from zero lowers the quadratic model, so the truncated step is a descent
-direction and `refine.gauss_newton_step` halves it like the exact one. Measured on the shared
-files (experiments/results, `best_preset`): two steps of 10 iterations reach f/f* 1.0004 /
-1.0013 / 1.0001 on intel / manhattan / city10000, against 1.0005 / 1.027 / 1.0027 for one exact
-step. The iteration count is fixed, not a tolerance, so the result is a deterministic function of
-the input.
+direction and `refine.gauss_newton_step` halves it like the exact one. The iteration count is
+fixed, not a tolerance, so the result is a deterministic function of the input.
+
+Measured (`best_preset`'s docstring, experiments/results/choose_linear_best.json): two steps of
+10 iterations reach f/f* 1.0004 / 1.0012 / 1.0001 on intel / manhattan / city10000, where one
+exact step leaves 1.0005 / 1.027 / 1.0027, but the ATE against the optimum is 0.02 / 0.13 /
+0.005 m against 0.0008 / 0.0045 / 0.0029 m, and 4 % worse against the truth on the generated
+graphs (worst 89 %): block-preconditioned CG fixes the local error and leaves the long-wavelength
+one, which costs little in f. It is a knob, not the preset. At scale it is mixed: on
+30,000-pose Manhattan-like graphs (seeds 0 / 1, two steps and the final position solve each) f
+is 26,085 / 27,134 against 85,913 / 27,043 with exact steps and the ATE against the truth 9.6
+/ 2.0 m against 10.0 / 0.8 m; with two BLAS threads it is not faster than the supernodal
+factorization at 300,000 poses.
 """
 
 from __future__ import annotations

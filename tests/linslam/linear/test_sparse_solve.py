@@ -75,3 +75,26 @@ def test_auto_resolves_and_cholmod_request_without_it(monkeypatch):
     assert sparse_solve.resolve_solver("auto") == "scipy"
     with pytest.raises(InputError, match="scikit-sparse"):
         sparse_solve.resolve_solver("cholmod")
+
+
+@pytest.mark.parametrize("ordering", ["amd", "natural"])
+@pytest.mark.parametrize("complex_", [False, True])
+def test_the_min_pivot_is_the_unit_diagonal_matrixs(ordering, complex_):
+    """CHOLMOD factors M itself; its pivots over diag(M), in the factor's order, are those of
+    S M S (S = diag(M)^-1/2) in the same order, factored here explicitly."""
+    cholmod = pytest.importorskip("sksparse.cholmod")
+    rng = np.random.default_rng(11)
+    n = 40
+    X = sp.random(n, n, density=0.15, random_state=rng) + sp.eye(n)
+    if complex_:
+        X = X + 1j * sp.random(n, n, density=0.15, random_state=rng)
+    scale = sp.diags(10.0 ** rng.uniform(-4, 4, n))  # weights spanning eight decades
+    M = sp.csc_matrix(scale @ (X.conj().T @ X + 0.1 * sp.eye(n)) @ scale)
+    M = sp.csc_matrix((M + M.conj().T) * 0.5)
+    ours = factorize(M, "cholmod", ordering=ordering).min_pivot
+    d = 1.0 / np.sqrt(M.diagonal().real)
+    unit = sp.csc_matrix(sp.diags(d) @ M @ sp.diags(d))
+    factor = cholmod.cholesky(unit, mode="simplicial", ordering_method=ordering)
+    reference = float(np.abs(factor.D()).min())
+    assert ours == pytest.approx(reference, rel=1e-9)
+    assert 0 < ours <= 1

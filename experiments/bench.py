@@ -19,9 +19,10 @@ the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl
 and the garbage collector is run before and held off during each timed call, as `timeit` does.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
 (`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
-start that reached it), ATE against that optimum and, on generated graphs,
-against the truth. Peak RSS is measured per contender in a fresh child process
-(`--no-rss` skips it). The contract (key names, units, directions, `--compare`) is
+start that reached it), ATE against that optimum and, on generated graphs, against the truth.
+Peak RSS is measured per contender in a fresh child process, its high-water mark reset after
+the imports and the graph load where Linux allows it (`solve_rss_mb`: the solve's own rise;
+`--no-rss` skips it). The contract (key names, units, directions, `--compare`) is
 `experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by more than 20 %.
 The machine is shared: absolute times are noisy, the ratios of contenders timed in the same
 process are the figures to read.
@@ -164,8 +165,9 @@ def time_contenders(
 
 
 def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
-    """(peak RSS of a fresh process that loads the graph and runs the contender once, the
-    same process's RSS before the solve), in MB."""
+    """(peak RSS of a fresh process that loads the graph and runs the contender once, during
+    the solve where the peak can be reset (`child`), and the same process's RSS before the
+    solve), in MB."""
     cmd = [sys.executable, "-m", "experiments.bench", "--child", graph_name, c.method,
            json.dumps(c.overrides), "--data", str(data)]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
@@ -173,17 +175,49 @@ def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float
     return figures["peak_mb"], figures["before_mb"]
 
 
+def proc_status_mb(field: str) -> float | None:
+    """A `/proc/self/status` memory field (VmRSS, VmHWM) in MB; None where there is none."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def reset_peak_rss() -> bool:
+    """Reset the process's peak-RSS mark (Linux >= 4.0: "5" to /proc/self/clear_refs), so that
+    a later VmHWM is the peak of what ran since; False where that is not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        return False
+    return True
+
+
 def child(graph_name: str, method_name: str, overrides: str, data: Path) -> None:
-    """The `--child` mode: one solve, then the peak RSS as a JSON line."""
+    """The `--child` mode: one solve, then the peak RSS as a JSON line.
+
+    The peak is the solve's own high-water mark where the kernel lets it be reset after the
+    imports and the graph load (whose transient peak would otherwise hide a small graph's
+    solve); elsewhere it is the process's `ru_maxrss`."""
     from threadpoolctl import threadpool_limits
 
     graph = load_graph(graph_name, data)
     method = get_method(method_name)
     config = method.config(json.loads(overrides))
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     with threadpool_limits(1):
+        resettable = reset_peak_rss()
+        before = proc_status_mb("VmRSS") if resettable else None
+        if before is None:
+            before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         method.solve(graph, config)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = proc_status_mb("VmHWM") if resettable else None
+    if peak is None:
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"peak_mb": peak, "before_mb": before}))
 
 

@@ -273,9 +273,12 @@ def best_preset() -> LinearConfig:
       with every refinement (1.49-1.64 after Gauss-Newton steps, 0.2 m).
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
-    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians):
-    this preset 2.53 / 2.86 / 2.56x; without the final position solve 2.24 / 2.23 / 2.33x;
-    "linear" only 1.47 / 1.40 / 1.26x; two steps and the final solve 3.4-4.0x. Strictly, only
+    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; two
+    runs on the 2-core machine, whose neighbours make ratios move by 20 % between runs): this
+    preset 2.53 / 2.86 / 2.56x and 2.46 / 3.40 / 2.60x (experiments/bench_baseline.json);
+    without the final position solve 2.24 / 2.23 / 2.33x and 2.01 / 3.06 / 2.33x; "linear"
+    only 1.47 / 1.40 / 1.26x and 1.37 / 1.55 / 1.19x; two steps and the final solve 3.4-4.0x
+    and 3.1-3.8x. Strictly, only
     "linear" stays within 2x: every Gauss-Newton variant costs one more factorization of the
     3n x 3n system, which alone takes about as long as linear-paper's whole solve. We chose
     the final position solve over the rule's "linear" and over the previous preset: it reaches

@@ -30,13 +30,20 @@ from linslam.types import IntArray, SparseIndexArray
 
 Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 """Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
-COLAMD, none ("natural", the node order of the file), or "auto": AMD up to `METIS_ABOVE`
-nodes, METIS beyond (on a 100,000-pose Manhattan-like graph METIS's factor of the node graph
-takes 2.3x fewer flops than AMD's; on city10000 and manhattan.g2o AMD is as good and its
-analysis several times cheaper)."""
+COLAMD, none ("natural", the node order of the file), or "auto": up to `METIS_ABOVE` nodes
+whichever of `AUTO_CANDIDATES` gives the node graph's Cholesky factor fewer flops (sum of the
+squared column counts; every block system's factor has k^3 times as many, so the choice
+carries over), METIS beyond (on a 100,000-pose Manhattan-like graph METIS's factor takes 2.3x
+fewer flops than AMD's, and comparing would cost an analysis more). Measured: on city10000
+NESDIS's node factor takes 2.74e6 flops against AMD's 3.34e6 and its 3n x 3n Gauss-Newton
+factorization 56 against 67 ms; on manhattan.g2o and intel AMD's is the cheaper (2.55e5
+against 2.81e5, 4.65e4 against 5.04e4)."""
 
 #: "auto" ordering: METIS for node graphs of more nodes than this
 METIS_ABOVE = 50_000
+
+#: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
+AUTO_CANDIDATES: tuple[Ordering, ...] = ("amd", "nesdis")
 
 #: how many entries each cache keeps: a linear-best solve uses two patterns (k = 2 and 3) and
 #: three symbolic factors per graph, so 32 serves the five orderings of `experiments.bench
@@ -100,14 +107,38 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto")
 
     if ordering == "natural" or _cholmod is None or n <= 1:
         return np.arange(n)
-    if ordering == "auto":
-        ordering = "metis" if n > METIS_ABOVE else "amd"
+    if ordering == "auto" and n > METIS_ABOVE:
+        ordering = "metis"
     key = (edges_key(i, j, n), ordering)
     hit = _ORDERINGS.fetch(key)
     if hit is not None:
         return hit
+    if ordering == "auto":
+        return _ORDERINGS.store(key, cheapest_ordering(i, j, n)[1])
     factor = _cholmod.analyze(node_adjacency(i, j, n), mode="simplicial", ordering_method=ordering)
     return _ORDERINGS.store(key, np.asarray(factor.P(), dtype=np.int64))
+
+
+def cheapest_ordering(i: IntArray, j: IntArray, n: int) -> tuple[Ordering, IntArray]:
+    """The `AUTO_CANDIDATES` ordering whose Cholesky factor of the node graph takes the fewest
+    flops, and its permutation. The factor is of a positive definite matrix with the node
+    graph's pattern (its Laplacian plus twice the identity), numeric, so that the column counts
+    are the factor's own."""
+    from linslam.linear.sparse_solve import _cholmod
+
+    assert _cholmod is not None
+    A = node_adjacency(i, j, n)
+    degree = np.diff(A.indptr).astype(np.float64)
+    M = sp.csc_matrix(sp.diags(degree + 2.0) - A)  # degree counts the diagonal: dominant
+    best: tuple[float, Ordering, IntArray] | None = None
+    for name in AUTO_CANDIDATES:
+        factor = _cholmod.cholesky(M, mode="simplicial", ordering_method=name)
+        counts = np.diff(factor.L().indptr).astype(np.float64)
+        flops = float(np.sum(counts**2))
+        if best is None or flops < best[0]:
+            best = (flops, name, np.asarray(factor.P(), dtype=np.int64))
+    assert best is not None
+    return best[1], best[2]
 
 
 @cache

@@ -19,7 +19,7 @@ from linslam.linear.refine import (
     solve_edge_system,
 )
 from linslam.linear.sparse_solve import _SYMBOLIC, cholmod_available, factorize
-from tests.linslam.linear.builders import tree_with_chords
+from tests.linslam.linear.builders import grid_with_loops, tree_with_chords
 
 needs_cholmod = pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
 ORDERINGS = ["auto", "amd", "metis", "nesdis", "colamd", "natural"]
@@ -179,3 +179,30 @@ def test_virtual_blocks_give_the_sliced_complex_normal_matrix_exactly_hermitian(
     dense = M.toarray()
     assert np.array_equal(dense, dense.conj().T)
     assert np.all(np.diag(dense).imag == 0)
+
+
+def dense_factor_flops(i, j, n, perm):
+    """Sum of squared column counts of the Cholesky factor of the node graph's Laplacian + 2 I
+    in the order `perm`, from a dense factorization (structural nonzeros: |L| > 1e-12)."""
+    M = np.eye(n) * 2.0
+    for a, b in zip(i, j, strict=True):
+        M[a, a] += 1
+        M[b, b] += 1
+        M[a, b] -= 1
+        M[b, a] -= 1
+    L = np.linalg.cholesky(M[np.ix_(perm, perm)])
+    counts = (np.abs(L) > 1e-12).sum(axis=0)
+    return float(np.sum(counts.astype(float) ** 2))
+
+
+@pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
+def test_auto_ordering_takes_the_cheapest_candidate_factor():
+    g = grid_with_loops(12, 14)  # a lattice with revisits: nested dissection's home ground
+    name, perm = structure.cheapest_ordering(g.i, g.j, g.n_poses)
+    assert name in structure.AUTO_CANDIDATES
+    flops = {o: dense_factor_flops(g.i, g.j, g.n_poses, structure.node_ordering(g.i, g.j,
+                                                                                 g.n_poses, o))
+             for o in structure.AUTO_CANDIDATES}
+    assert dense_factor_flops(g.i, g.j, g.n_poses, perm) == min(flops.values())
+    structure.clear_caches()
+    assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "auto"), perm)

@@ -273,14 +273,13 @@ def best_preset() -> LinearConfig:
       with every refinement (1.49-1.64 after Gauss-Newton steps, 0.2 m).
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
-    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; two
-    runs on the 2-core machine, whose neighbours make ratios move by 20 % between runs): this
-    preset 2.53 / 2.86 / 2.56x and 2.46 / 3.40 / 2.60x (experiments/bench_baseline.json);
-    without the final position solve 2.24 / 2.23 / 2.33x and 2.01 / 3.06 / 2.33x; "linear"
-    only 1.47 / 1.40 / 1.26x and 1.37 / 1.55 / 1.19x; two steps and the final solve 3.4-4.0x
-    and 3.1-3.8x. Strictly, only
-    "linear" stays within 2x: every Gauss-Newton variant costs one more factorization of the
-    3n x 3n system, which alone takes about as long as linear-paper's whole solve. We chose
+    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; three
+    runs of the final code on the 2-core machine, whose neighbours move ratios by 20 % between
+    runs): this preset 2.49-2.54 / 2.63-3.17 / 2.45-2.76x (experiments/bench_baseline.json:
+    2.54 / 2.75 / 2.72x); without the final position solve 2.1-2.4x; "linear" only
+    1.17-1.60x; two steps and the final solve 3.3-4.0x. Strictly, only
+    "linear" stays within 2x: a Gauss-Newton step (Jacobians, the 3n x 3n system, its
+    factorization, the cost) alone takes about as long as linear-paper's whole solve. We chose
     the final position solve over the rule's "linear" and over the previous preset: it reaches
     the optimum on the three real files (f/f* 1.0000, the issue's target <= 1.01) with ATE
     against the optimum 10-250x below LAGO's, for one 2n x 2n position factorization more (an

@@ -170,10 +170,32 @@ def _serial(todo: list[Trial], section: str, cache: str | None) -> Iterator[Outp
 
 def _pool(todo: list[Trial], jobs: int, section: str, cache: str | None) -> Iterator[Output]:
     context = multiprocessing.get_context("spawn")  # no forked BLAS/GTSAM thread state
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+    finished = False
+    try:
         futures = [pool.submit(execute_trial, t, section, cache) for t in todo]
         for fut in as_completed(futures):
             yield fut.result()
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _abandon(pool)
+
+
+def _abandon(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool that failed (a worker died) or whose consumer stopped, without waiting for
+    it: a worker killed while holding the call queue's lock leaves the others blocked on it,
+    and `shutdown(wait=True)` then waits for them forever (seen with SIGKILL on CPython 3.11).
+    The surviving workers are killed; `_processes` is the executor's only handle on them."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+    for process in processes:
+        process.join(timeout=10)
 
 
 def _dask(todo: list[Trial], address: str, section: str, cache: str | None) -> Iterator[Output]:

@@ -212,3 +212,25 @@ def test_diagnostics_kept_in_the_trial_file():
                               "rejected_edges": np.arange(2000), "long": list(range(2000))})
     assert kept == {"rho": 1.5, "n": 3, "roots": [1.0, 2.0], "rejected_edges": list(range(2000))}
     assert json.loads(json.dumps(kept)) == kept
+
+
+def test_an_abandoned_pool_kills_its_workers_without_waiting():
+    """A failed pool is not shut down with wait=True (a worker killed while holding the call
+    queue's lock leaves the others blocked forever): its workers are killed instead."""
+    import multiprocessing
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from experiments.runner import _abandon
+
+    pool = ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn"))
+    busy = pool.submit(time.sleep, 120)
+    deadline = time.monotonic() + 60
+    while not busy.running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    processes = list(pool._processes.values())
+    assert busy.running() and processes
+    start = time.monotonic()
+    _abandon(pool)
+    assert time.monotonic() - start < 30
+    assert not any(p.is_alive() for p in processes)

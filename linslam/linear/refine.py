@@ -171,20 +171,6 @@ def solve_edge_system(
     ).step()
 
 
-def solve_fixed(
-    H: sp.csc_matrix, g: FloatArray, k: int, fixed: int | None, solver: Solver, what: str
-) -> FloatArray:
-    """The step x = -H^-1 g with the k unknowns of node `fixed` held at zero (None: none)."""
-    size = H.shape[0]
-    keep = np.ones(size, dtype=bool)
-    if fixed is not None:
-        keep[k * fixed : k * fixed + k] = False
-    H_free = H[keep][:, keep]
-    x = np.zeros(size)
-    x[keep] = -factorize(H_free, solver, what).solve(g[keep])
-    return x
-
-
 def refine_positions_linear(
     graph: PoseGraph,
     theta: FloatArray,
@@ -311,6 +297,12 @@ def gauss_newton_system(
     )
 
 
+def objective(graph: PoseGraph, poses: FloatArray, extra: PositionRows | None = None) -> float:
+    """GTSAM's objective at `poses`, plus the `extra` rows' cost when given."""
+    c = graph_cost(graph, poses)
+    return c if extra is None else c + extra.cost(poses[:, 0] + 1j * poses[:, 1])
+
+
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
@@ -335,15 +327,11 @@ def gauss_newton_step(
     else:
         delta = delta_at(poses)
 
-    def cost(T: FloatArray) -> float:
-        c = graph_cost(graph, T)
-        return c if extra is None else c + extra.cost(T[:, 0] + 1j * T[:, 1])
-
-    before = cost(poses) if cost_before is None else cost_before
+    before = objective(graph, poses, extra) if cost_before is None else cost_before
     alpha = 1.0
     for _ in range(halvings + 1):
         new = se2.compose(poses, se2.exp(alpha * delta))
-        after = cost(new)
+        after = objective(graph, new, extra)
         if after < before:
             return new, before, after, alpha
         alpha *= 0.5

@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from linslam import se2
-from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.config import LinearConfig
 from linslam.linear.laplacian import translation_laplacian
@@ -27,6 +26,7 @@ from linslam.linear.refine import (
     EdgeSystem,
     gauss_newton_step,
     gauss_newton_system,
+    objective,
     position_system,
 )
 from linslam.linear.truncated import (
@@ -79,10 +79,6 @@ def refine_estimate(
     if config.position_refinement != "gauss-newton":
         return Refined(poses, None, 0, "")
 
-    def objective(T: FloatArray) -> float:
-        c = graph_cost(graph, T)
-        return c if rows is None else c + rows.cost(T[:, 0] + 1j * T[:, 1])
-
     cg_steps: list[PcgStep] = []
     delta_at = step_solver(graph, config, fixed_anchor, rows, position_factor, cg_steps)
     alphas: list[float] = []
@@ -116,7 +112,7 @@ def refine_estimate(
             config.solver, extra=rows, ordering=config.ordering,
         )
         candidate = se2.from_complex(final, np.exp(1j * poses[:, 2]))
-        final_cost = objective(candidate)
+        final_cost = objective(graph, candidate, rows)
         kept = final_cost < after
         diagnostics.update(final_position_cost=final_cost, final_position_kept=kept)
         if kept:

@@ -257,12 +257,6 @@ class BlockPattern:
         return sp.csr_matrix((A.data[keep], col[keep], indptr), shape=(A.shape[0], self.size))
 
 
-def block_index(perm: IntArray, k: int, fixed: int) -> IntArray:
-    """Reduced position of every node-major unknown: nodes in `perm` order, k each, the fixed
-    node's -1."""
-    return expand_rank(node_rank(perm, fixed), k)
-
-
 def node_rank(perm: IntArray, fixed: int) -> IntArray:
     """(n,) each node's position in the `perm` order with node `fixed` removed, -1 for it."""
     order = perm[perm != fixed] if fixed >= 0 else perm

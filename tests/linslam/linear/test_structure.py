@@ -155,7 +155,7 @@ def test_refactorization_with_new_values_equals_a_fresh_factorization():
 
 def test_block_index_orders_nodes_and_drops_the_fixed_one():
     perm = np.array([3, 0, 2, 1])
-    index = structure.block_index(perm, 2, 2)
+    index = structure.expand_rank(structure.node_rank(perm, 2), 2)
     # order without node 2: 3, 0, 1 -> node 3 at 0-1, node 0 at 2-3, node 1 at 4-5
     assert index.tolist() == [2, 3, 4, 5, -1, -1, 0, 1]
 

@@ -188,12 +188,18 @@ def _abandon(pool: ProcessPoolExecutor) -> None:
     """Stop a pool that failed (a worker died) or whose consumer stopped, without waiting for
     it: a worker killed while holding the call queue's lock leaves the others blocked on it,
     and `shutdown(wait=True)` then waits for them forever (seen with SIGKILL on CPython 3.11).
-    The surviving workers are killed; `_processes` is the executor's only handle on them."""
+    The surviving workers are killed; `_processes` and `_executor_manager_thread` are the
+    executor's only handles on them."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
             process.kill()
+    # with its workers dead the manager thread ends; it reaps them too, so wait for it before
+    # anyone asks a worker whether it is alive
+    if manager is not None:
+        manager.join(timeout=10)
     for process in processes:
         process.join(timeout=10)
 

@@ -22,7 +22,7 @@ decreases (one linearisation and one solve either way; cost evaluations are chea
 assemble their normal matrices from per-edge blocks (`edge_normal_blocks`) scattered into the
 graph's cached `structure.BlockPattern`: the anchor's block is never formed, the unknowns are
 already in the graph's fill-reducing node order, and CHOLMOD's symbolic analysis of the
-pattern is reused across calls (`solve_edge_system`).
+pattern is reused across calls (`factor_edge_system`).
 
 Both take optional `extra` rows (GPS equations on node positions, `linslam.linear.gps`),
 added to the normal equations (then the pattern is the edges' plus the rows', factored with a
@@ -89,7 +89,7 @@ def assemble_normal(
 
     Blocks are (m, d, k) for d-dimensional residuals and k unknowns per node; returns
     (H, g) with H = sum J^T W J (size n k, node-major, no unknown held) and g = sum J^T W r,
-    so the step is -H^-1 g. (`solve_edge_system` solves the same system without forming the
+    so the step is -H^-1 g. (`factor_edge_system` factors the same system without forming the
     full H.)
     """
     k = Ai.shape[2]
@@ -149,26 +149,6 @@ def factor_edge_system(
         H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
     fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
     return EdgeSystem(pattern, fact, g)
-
-
-def solve_edge_system(
-    i: IntArray,
-    j: IntArray,
-    n: int,
-    Ai: FloatArray,
-    Aj: FloatArray,
-    weight: FloatArray,
-    residual: FloatArray,
-    fixed: int | None,
-    solver: Solver = "auto",
-    ordering: Ordering = "auto",
-    what: str = "system",
-    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
-) -> FloatArray:
-    """The Gauss-Newton step x = -H^-1 g (node-major, (n k,)) of `factor_edge_system`."""
-    return factor_edge_system(
-        i, j, n, Ai, Aj, weight, residual, fixed, solver, ordering, what, extra_normal
-    ).step()
 
 
 def refine_positions_linear(
@@ -248,10 +228,9 @@ def position_system(
     M, c, I_tt, det = eq.M, eq.c, eq.weight, eq.det
     if extra is None and anchor is not None and is_isotropic(info):
         # |M d + c|^2 w = (w / det) |d + det M^T c|^2, M being (1 / sqrt(det)) R
-        weight = translation_weights(info) / det
-        laplacian = translation_laplacian(graph, anchor, solver, ordering, weight)
-        wd = np.einsum("mba,mb->ma", M, c)  # (w / det) det M^T c = w M^T c
-        wd *= translation_weights(info)[:, None]
+        w = translation_weights(info)
+        laplacian = translation_laplacian(graph, anchor, solver, ordering, w / det)
+        wd = w[:, None] * np.einsum("mba,mb->ma", M, c)  # (w / det) det M^T c = w M^T c
         gradient = np.stack([
             np.bincount(graph.j, wd[:, k], n) - np.bincount(graph.i, wd[:, k], n) for k in (0, 1)
         ], axis=1)

@@ -14,9 +14,9 @@ from linslam.linear.equations import build_edge_equations, substitute_nodes
 from linslam.linear.equations import stack as stack_systems
 from linslam.linear.refine import (
     assemble_normal,
+    factor_edge_system,
     gauss_newton_delta,
     refine_positions_linear,
-    solve_edge_system,
 )
 from linslam.linear.sparse_solve import _SYMBOLIC, cholmod_available, factorize
 from tests.linslam.linear.builders import grid_with_loops, tree_with_chords
@@ -56,7 +56,8 @@ def test_edge_systems_match_dense_lstsq(solver, ordering, k):
     m, n = g.n_edges, g.n_poses
     Ai, Aj = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k))
     r = rng.normal(size=(m, k))
-    x = solve_edge_system(g.i, g.j, n, Ai, Aj, g.information[:, :k, :k], r, 7, solver, ordering)
+    W = g.information[:, :k, :k]
+    x = factor_edge_system(g.i, g.j, n, Ai, Aj, W, r, 7, solver, ordering).step()
     ref = dense_step(Ai, Aj, g.information[:, :k, :k], r, g.i, g.j, n, 7)
     assert np.allclose(x, ref, atol=1e-9 * np.abs(ref).max())
     assert np.all(x[k * 7 : k * 7 + k] == 0)
@@ -133,14 +134,14 @@ def test_refactorization_with_new_values_equals_a_fresh_factorization():
     m, n, k = g.n_edges, g.n_poses, 3
     structure.clear_caches()
     Ai, Aj, r = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k)), rng.normal(size=(m, k))
-    solve_edge_system(g.i, g.j, n, Ai, Aj, g.information, r, 0, "cholmod")
+    factor_edge_system(g.i, g.j, n, Ai, Aj, g.information, r, 0, "cholmod").step()
     cached = len(_SYMBOLIC)
     # same structure, new values: the cached symbolic analysis is reused (no new entry)
     Ai2, Aj2, r2 = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k)), rng.normal(size=(m, k))
-    x_reused = solve_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod")
+    x_reused = factor_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod").step()
     assert len(_SYMBOLIC) == cached
     structure.clear_caches()
-    x_fresh = solve_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod")
+    x_fresh = factor_edge_system(g.i, g.j, n, Ai2, Aj2, g.information, r2, 0, "cholmod").step()
     assert np.array_equal(x_reused, x_fresh)
     # and an earlier factorization is not disturbed by a later one of the same pattern
     M1 = sp.csc_matrix(sp.diags(rng.uniform(1, 2, 20)) + sp.eye(20, k=1) * 0.1

@@ -6,7 +6,9 @@ graph (the real files intel, manhattan, city10000 by default; `manhattan-N` / `i
 generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 
 - the physical reference: the paper preset's equation build, and one CHOLMOD factorization
-  (analysis + numeric, CHOLMOD's defaults) of its reduced normal matrix alone, timed apart;
+  (analysis + numeric, CHOLMOD's defaults) of its reduced normal matrix alone, each timed
+  apart but in the same rounds as the contenders (a tight loop of its own would run it with
+  warmer caches than theirs: measured, it gave intel a reference 30 % lower);
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
   fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the
@@ -100,14 +102,18 @@ def reference_optimum(graph: PoseGraph) -> tuple[np.ndarray, float, str]:
     return np.asarray(opt.poses), float(opt.f_star), f"best_known_optimum (start {opt.start})"
 
 
-def physical_reference(graph: PoseGraph, repeats: int) -> dict[str, float]:
-    """Median seconds of the paper preset's equation build and of one CHOLMOD factorization
-    (analysis and numeric, CHOLMOD's defaults) of its reduced, unit-diagonal normal matrix."""
+def physical_reference(graph: PoseGraph) -> dict[str, Callable[[], object]]:
+    """The physical reference's two timed parts: "build", the paper preset's equation build,
+    and "factor", one CHOLMOD factorization (analysis and numeric, CHOLMOD's defaults) of its
+    reduced, unit-diagonal normal matrix, formed beforehand and not timed ("factor" is absent
+    without CHOLMOD)."""
     config = paper_preset()
-    build = median_of(lambda: build_edge_equations(graph, config.axis_length, config.equation_form,
-                                                   config.eps_thres, config.edge_variance),
-                      max(repeats, 10))
-    out = {"build_s": build}
+
+    def build() -> object:
+        return build_edge_equations(graph, config.axis_length, config.equation_form,
+                                    config.eps_thres, config.edge_variance)
+
+    parts: dict[str, Callable[[], object]] = {"build": build}
     if cholmod_available():
         from sksparse import cholmod
 
@@ -117,25 +123,32 @@ def physical_reference(graph: PoseGraph, repeats: int) -> dict[str, float]:
         keep = np.ones(system.n_virtual, dtype=bool)
         keep[[2 * a, 2 * a + 1]] = False
         M, _ = unit_diagonal(normal_matrix(sp.csc_matrix(system.matrix)[:, keep], system.weight))
-        out["factor_s"] = median_of(lambda: cholmod.cholesky(M), max(repeats, 5))
-        out["total_s"] = out["build_s"] + out["factor_s"]
-    return out
+        parts["factor"] = lambda: cholmod.cholesky(M)
+    return parts
 
 
-def median_of(fn: Callable[[], object], repeats: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeats):
+def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    """(seconds, result) of one call, the garbage collector run before and held off during it,
+    as `timeit` does (no collection of earlier calls' garbage mid-timing)."""
+    gc.collect()
+    gc.disable()
+    try:
         t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        result = fn()
+        elapsed = time.perf_counter() - t
+    finally:
+        gc.enable()
+    return elapsed, result
 
 
 def time_contenders(
-    graph: PoseGraph, contenders: list[Contender], repeats: int
-) -> dict[str, dict[str, Any]]:
-    """Warm-up, then `repeats` round-robin rounds: medians of total, setup and solve seconds."""
+    graph: PoseGraph, contenders: list[Contender], repeats: int,
+    reference: dict[str, Callable[[], object]] | None = None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, float]]:
+    """Warm-up, then `repeats` round-robin rounds over the contenders and the `reference`'s
+    parts (timed the same way, in the same rounds, so that neither runs with caches the other
+    has not): the contenders' runs (total, setup and solve seconds per round) and the
+    reference's medians (`<part>_s`, and `total_s` the median of the per-round sums)."""
     prepared = []
     for c in contenders:
         method = get_method(c.method)
@@ -146,22 +159,25 @@ def time_contenders(
         est = method.solve(graph, config)
         runs[c.label] = {"cold_s": time.perf_counter() - t, "total": [], "setup": [], "solve": [],
                          "estimate": est}
+    parts = reference or {}
+    for fn in parts.values():
+        fn()  # warm-up
+    part_times: dict[str, list[float]] = {name: [] for name in parts}
     for _ in range(repeats):
+        for name, fn in parts.items():
+            part_times[name].append(timed(fn)[0])
         for c, method, config in prepared:
-            gc.collect()  # as timeit does: no collection of earlier runs' garbage mid-timing
-            gc.disable()
-            try:
-                t = time.perf_counter()
-                est = method.solve(graph, config)
-                elapsed = time.perf_counter() - t
-            finally:
-                gc.enable()
+            elapsed, est = timed(lambda: method.solve(graph, config))  # noqa: B023
             r = runs[c.label]
             r["total"].append(elapsed)
             r["setup"].append(est.setup_s)
             r["solve"].append(est.solve_s)
             r["estimate"] = est
-    return runs
+    medians = {f"{name}_s": statistics.median(ts) for name, ts in part_times.items()}
+    if part_times and "factor" in part_times:
+        medians["total_s"] = statistics.median(
+            [sum(ts) for ts in zip(*part_times.values(), strict=True)])
+    return runs, medians
 
 
 def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
@@ -232,10 +248,9 @@ def bench_graph(
     }
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
-    ref = physical_reference(graph, repeats)
+    runs, ref = time_contenders(graph, contenders, repeats, physical_reference(graph))
     for k, v in ref.items():
         out[f"{g}.reference.{k}"] = Metric(v, "s", "lower")
-    runs = time_contenders(graph, contenders, repeats)
     for c in contenders:
         r = runs[c.label]
         k = metric_key(name, c.label)

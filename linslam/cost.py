@@ -17,14 +17,18 @@ from linslam.types import FloatArray
 
 def edge_residuals(graph: PoseGraph, poses: FloatArray) -> FloatArray:
     """Tangent-space residual of every edge, shape (m, 3)."""
-    T_i_j = se2.between(poses[graph.i], poses[graph.j])
-    return se2.log(se2.between(graph.measurement, T_i_j))
+    return se2.edge_residual(poses[graph.i], poses[graph.j], graph.measurement)
 
 
 def edge_costs(graph: PoseGraph, poses: FloatArray) -> FloatArray:
-    """0.5 * e^T I e per edge, shape (m,)."""
+    """0.5 * e^T I e per edge, shape (m,) (the quadratic form written out over the symmetric
+    information's six entries: a batched einsum over (m, 3, 3) costs several times more)."""
     e = edge_residuals(graph, poses)
-    return 0.5 * np.einsum("mi,mij,mj->m", e, graph.information, e)
+    x, y, w = e[:, 0], e[:, 1], e[:, 2]
+    info = graph.information.reshape(-1, 9)
+    return 0.5 * (info[:, 0] * x * x + info[:, 4] * y * y + info[:, 8] * w * w) + (
+        info[:, 1] * x * y + info[:, 2] * x * w + info[:, 5] * y * w
+    )
 
 
 def graph_cost(graph: PoseGraph, poses: FloatArray) -> float:

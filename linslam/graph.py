@@ -124,8 +124,12 @@ class PoseGraph:
         object.__setattr__(self, "n_poses", n)
         if n < 1:
             raise GraphError("graph has no poses")
-        i = np.ascontiguousarray(self.i, dtype=np.int64)
-        j = np.ascontiguousarray(self.j, dtype=np.int64)
+        # private read-only copies: the edge list is the key of the solvers' structure caches
+        # (`linslam.linear.structure.edges_key` remembers its digest by the array objects)
+        i = np.array(self.i, dtype=np.int64)
+        j = np.array(self.j, dtype=np.int64)
+        i.setflags(write=False)
+        j.setflags(write=False)
         m = len(i)
         if j.shape != (m,) or i.ndim != 1:
             raise GraphError(f"edge arrays i {i.shape} and j {j.shape} differ")

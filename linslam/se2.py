@@ -219,6 +219,34 @@ def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, F
     return H_i, H_j
 
 
+def _residual_parts(
+    T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray
+) -> tuple[FloatArray, ...]:
+    """The shared first half of `edge_residual` and `residual_jacobians`: (tx, ty) T_ij's
+    translation, theta_ij, w the wrapped residual angle, (a, b, det) of `sinc_terms(w)` and
+    (vx, vy) Log's V(w)^-1 t."""
+    ci, si = np.cos(T_w_i[:, 2]), np.sin(T_w_i[:, 2])
+    dx, dy = T_w_j[:, 0] - T_w_i[:, 0], T_w_j[:, 1] - T_w_i[:, 1]
+    tx, ty = ci * dx + si * dy, -si * dx + ci * dy  # T_ij's translation
+    theta_ij = T_w_j[:, 2] - T_w_i[:, 2]
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    ux, uy = tx - z[:, 0], ty - z[:, 1]
+    ex, ey = cz * ux + sz * uy, -sz * ux + cz * uy  # translation of z^-1 T_ij
+    w = wrap_angle(theta_ij - z[:, 2])
+    a, b = sinc_terms(w)
+    det = a * a + b * b
+    vx, vy = (a * ex + b * ey) / det, (-b * ex + a * ey) / det  # Log's V^-1 t
+    return tx, ty, theta_ij, w, a, b, det, vx, vy
+
+
+def edge_residual(T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray) -> FloatArray:
+    """e = Log(z^-1 T_i^-1 T_j), shape (m, 3): `log(between(z, between(T_i, T_j)))` written
+    out per component (one pass, no intermediate poses; tests keep the composition as the
+    reference)."""
+    *_, w, _a, _b, _det, vx, vy = _residual_parts(T_w_i, T_w_j, z)
+    return np.stack([vx, vy, w], axis=-1)
+
+
 def residual_jacobians(
     T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -231,17 +259,7 @@ def residual_jacobians(
     tests keep as the reference, costs several times more): with Jr^-1(e) = [[B, u], [0, 1]]
     and Ad(T_ij^-1) = [[R_ij^T, w], [0, 1]], J_i = -[[B R_ij^T, B w + u], [0, 1]].
     """
-    ci, si = np.cos(T_w_i[:, 2]), np.sin(T_w_i[:, 2])
-    dx, dy = T_w_j[:, 0] - T_w_i[:, 0], T_w_j[:, 1] - T_w_i[:, 1]
-    tx, ty = ci * dx + si * dy, -si * dx + ci * dy  # T_ij's translation
-    theta_ij = T_w_j[:, 2] - T_w_i[:, 2]
-    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
-    ux, uy = tx - z[:, 0], ty - z[:, 1]
-    ex, ey = cz * ux + sz * uy, -sz * ux + cz * uy  # translation of z^-1 T_ij
-    w = wrap_angle(theta_ij - z[:, 2])
-    a, b = sinc_terms(w)
-    det = a * a + b * b
-    vx, vy = (a * ex + b * ey) / det, (-b * ex + a * ey) / det  # Log's V^-1 t
+    tx, ty, theta_ij, w, a, b, det, vx, vy = _residual_parts(T_w_i, T_w_j, z)
     e = np.stack([vx, vy, w], axis=-1)
     # Jr(e)'s last column (c, d as in right_jacobian), then Jr^-1 = [[B, -B col], [0, 1]]
     small = np.abs(w) < 1e-4

@@ -90,6 +90,17 @@ class AnchoredSolution:
     refinements factor their own systems."""
     factorize_s: float
     solve_s: float
+    residual0: ComplexArray | None = None
+    """A v0 - rhs (k,), so that the residual at v(rho) is residual0 + rho residual1 (computed
+    by the solve while A is at hand; None: not computed)."""
+    residual1: ComplexArray | None = None
+    """A v1 (k,)."""
+
+    def residual(self, system: EquationSystem, rho: float) -> ComplexArray:
+        """A v(rho) - rhs."""
+        if self.residual0 is None or self.residual1 is None:
+            return np.asarray(system.matrix @ (self.virtual0 + rho * self.virtual1) - system.rhs)
+        return self.residual0 + rho * self.residual1
 
 
 def anchor_index(graph: PoseGraph, config: LinearConfig) -> int:
@@ -192,27 +203,34 @@ def solve_anchored(
     fact = factorize(
         M, backend, "linear: the virtual-point system", ordering,
         preordered=edges is not None and backend == "cholmod", pattern_key=key,
+        diagonal=None if key is None else pattern.diagonal(M),
     )
     t1 = time.perf_counter()
-    AhW = A.conj().T.tocsr()
     homogeneous = not np.any(system.rhs)
-    targets = b1[:, None] if homogeneous else np.stack([b1, system.rhs], axis=1)
+    targets = b1 if homogeneous else np.stack([b1, system.rhs], axis=1)
+    weight = w if homogeneous else w[:, None]
+    A_T = A.T  # CSC view: A^H y = conj(A^T conj(y)), no conjugate transpose formed
 
     def normal_rhs(r: ComplexArray) -> ComplexArray:
-        return np.asarray(pattern.gather(AhW @ (w[:, None] * r)))
+        return np.asarray(pattern.gather(np.conj(A_T @ np.conj(weight * r))))
 
     x = np.asarray(fact.solve(normal_rhs(targets)))
     # one step of iterative refinement on the least-squares residual: the normal equations
     # square the condition number, the correction recovers what that loses
     x = x + np.asarray(fact.solve(normal_rhs(targets - A @ pattern.expand(x))))
     full = pattern.expand(x)
-    v1 = full[:, 0].copy()
+    # targets - A_sub x: -A v1 in column 0 (A_sub x1 = A v1 + b1), rhs - A v0 in column 1
+    left = targets - A @ full
+    v1 = (full if homogeneous else full[:, 0]).copy()
     v1[fixed] = anchor_unit
     v0 = full[:, 1].copy() if not homogeneous else np.zeros(size, dtype=np.complex128)
     if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
+    residual1 = -(left if homogeneous else left[:, 0])
+    residual0 = -system.rhs if homogeneous else -left[:, 1]
     return AnchoredSolution(
-        v0, v1, fact.backend, fact.min_pivot, t1 - t0, time.perf_counter() - t1
+        v0, v1, fact.backend, fact.min_pivot, t1 - t0, time.perf_counter() - t1,
+        residual0, residual1,
     )
 
 
@@ -386,7 +404,7 @@ def finish_linear(
             diagnostics["poses_gps"] = poses_gps
             diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
     poses = to_graph_frame(graph, poses, graph.anchor if config.anchor is None else anchor)
-    r = system.matrix @ virtual - system.rhs
+    r = sol.residual(system, rho)
     diagnostics.update(
         preset=preset_name(config),
         anchor=anchor,

@@ -44,7 +44,7 @@ from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
 from linslam.linear.laplacian import is_isotropic, translation_laplacian, translation_weights
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, resolve_solver
-from linslam.linear.structure import BlockPattern, Ordering, block_pattern
+from linslam.linear.structure import BlockPattern, Ordering, block_pattern, upper_flat
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -54,13 +54,35 @@ if TYPE_CHECKING:
 def rotation_matrices(theta: FloatArray) -> FloatArray:
     """R(theta), shape (..., 2, 2)."""
     c, s = np.cos(theta), np.sin(theta)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    R = np.empty((*np.shape(theta), 2, 2))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
+    return R
 
 
 def edge_normal_blocks(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
     """Per-edge normal blocks J^T W J (m, 2k, 2k) over (x_i, x_j), J = [Ai Aj] (m, d, 2k)."""
     J = np.concatenate([Ai, Aj], axis=2)
     return np.asarray(np.swapaxes(J, 1, 2) @ (weight @ J))
+
+
+def edge_normal_upper(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
+    """The upper triangles (m, k (2k + 1)) of `edge_normal_blocks`, in `np.triu_indices(2k)`
+    order (`BlockPattern.upper_matrix`'s layout)."""
+    blocks = edge_normal_blocks(Ai, Aj, weight)
+    return np.take(blocks.reshape(len(blocks), -1), upper_flat(Ai.shape[2]), axis=1)
+
+
+def difference_normal_upper(A: FloatArray, weight: FloatArray) -> FloatArray:
+    """`edge_normal_upper(-A, A, weight)` for 2 x 2 blocks A and symmetric weights: the block
+    of the residual A (x_j - x_i) is [[P, -P], [-P, P]] with P = A^T W A, whose three entries
+    are written out (batched 2 x 2 products cost more than the arithmetic)."""
+    a00, a01, a10, a11 = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    w00, w01, w11 = weight[:, 0, 0], weight[:, 0, 1], weight[:, 1, 1]
+    wa00, wa01 = w00 * a00 + w01 * a10, w00 * a01 + w01 * a11  # (W A), row 0
+    wa10, wa11 = w01 * a00 + w11 * a10, w01 * a01 + w11 * a11  # row 1
+    p00, p01, p11 = a00 * wa00 + a10 * wa10, a00 * wa01 + a10 * wa11, a01 * wa01 + a11 * wa11
+    # np.triu_indices(4) over (x_i, y_i, x_j, y_j): the signs of [[P, -P], [-P, P]]
+    return np.stack([p00, p01, -p00, -p01, p11, -p01, -p11, p00, p01, p11], axis=1)
 
 
 def edge_gradient(
@@ -131,23 +153,26 @@ def factor_edge_system(
     ordering: Ordering = "auto",
     what: str = "system",
     extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
+    upper: FloatArray | None = None,
 ) -> EdgeSystem:
     """The normal equations of the edge terms ||Ai x_i + Aj x_j + r||^2_W with node `fixed`'s
     unknowns held at zero, assembled directly into the reduced, fill-reducing-ordered pattern
     of the graph (cached) and factored. `fixed` None holds nothing; `extra_normal` = (dH, dg),
-    node-major (n k), is added (GPS rows)."""
+    node-major (n k), is added (GPS rows); `upper` is `edge_normal_upper(Ai, Aj, weight)` when
+    the caller has it."""
     k = Ai.shape[2]
     backend = resolve_solver(solver)
     fixed_node = -1 if fixed is None else fixed
     order = ordering if backend == "cholmod" else "natural"
     pattern = block_pattern(i, j, n, k, fixed_node, order)
-    H = pattern.matrix(edge_normal_blocks(Ai, Aj, weight))
+    H = pattern.upper_matrix(edge_normal_upper(Ai, Aj, weight) if upper is None else upper)
     g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
     key: bytes | None = pattern.key
     if extra_normal is not None:
         dH, dg = extra_normal
         H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
-    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key)
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key,
+                     diagonal=None if key is None else pattern.diagonal(H))
     return EdgeSystem(pattern, fact, g)
 
 
@@ -199,9 +224,11 @@ def position_equations(graph: PoseGraph, theta: FloatArray) -> PositionEquations
     scale = 1.0 / np.sqrt(det)
     psi = np.arctan2(-b, a)
     M = scale[:, None, None] * rotation_matrices(psi - z[:, 2] - theta[graph.i])
-    VRz_T = scale[:, None, None] * rotation_matrices(psi - z[:, 2])
-    c = -np.einsum("mab,mb->ma", VRz_T, z[:, :2]) + shift
-    return PositionEquations(M, c, I_tt, det)
+    # c = -(V^-1 Rz^T) t_z + shift, V^-1 Rz^T = scale R(psi - theta_z)
+    cv, sv = scale * np.cos(psi - z[:, 2]), scale * np.sin(psi - z[:, 2])
+    shift[:, 0] -= cv * z[:, 0] - sv * z[:, 1]
+    shift[:, 1] -= sv * z[:, 0] + cv * z[:, 1]
+    return PositionEquations(M, shift, I_tt, det)
 
 
 def position_system(
@@ -242,7 +269,7 @@ def position_system(
         extra_normal = extra.position_normal(np.full(n, anchor_position, dtype=np.complex128))
     system = factor_edge_system(
         graph.i, graph.j, n, -M, M, I_tt, c, anchor, solver, ordering, "position refinement",
-        extra_normal,
+        extra_normal, difference_normal_upper(M, I_tt),
     )
     step = system.step()
     return anchor_position + step[0::2] + 1j * step[1::2], system

@@ -129,19 +129,21 @@ def factorize(
     ordering: Ordering = "auto",
     preordered: bool = False,
     pattern_key: bytes | None = None,
+    diagonal: FloatArray | None = None,
 ) -> Factorization:
     """Factor the Hermitian positive definite `M`; `SolverError` when it is singular.
 
     CHOLMOD orders the matrix by `ordering` (ignored when `preordered`: the natural order is
     kept) and reuses a cached symbolic analysis of the same pattern (`pattern_key` names the
-    pattern when the caller knows it, else it is hashed). SuperLU orders by its minimum degree
-    on A^T + A whatever the arguments.
+    pattern when the caller knows it, else it is hashed; `diagonal` is M's real diagonal when
+    the caller has it). SuperLU orders by its minimum degree on A^T + A whatever the
+    arguments.
     """
     backend = resolve_solver(solver)
     M = sp.csc_matrix(M)
     if M.shape[0] == 0:  # nothing to solve
         return Factorization(backend, lambda b: np.zeros_like(b), 1.0)
-    diag = M.diagonal().real
+    diag = M.diagonal().real if diagonal is None else diagonal
     if not np.all(np.isfinite(diag)):
         raise SolverError(f"{what} has {int(np.sum(~np.isfinite(diag)))} non-finite diagonal "
                           "entries (an overflow in the equations)")

@@ -16,17 +16,18 @@ caches the symbolic factorization by the pattern in the same way.
 from __future__ import annotations
 
 import hashlib
+import weakref
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from typing import Literal, TypeVar
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from linslam.types import IntArray, SparseIndexArray
+from linslam.types import FloatArray, IntArray, SparseIndexArray
 
 Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 """Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
@@ -41,6 +42,11 @@ against 2.81e5, 4.65e4 against 5.04e4)."""
 
 #: "auto" ordering: METIS for node graphs of more nodes than this
 METIS_ABOVE = 50_000
+
+#: patterns whose edges' blocks hold more entries (m 4 k^2) than this are assembled by
+#: `np.bincount` instead of a cached sparse operator (`BlockPattern.operator`): 12 bytes an
+#: entry, 48 MB here, built in O(entries) once per structure
+OPERATOR_MAX = 4_000_000
 
 #: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
 AUTO_CANDIDATES: tuple[Ordering, ...] = ("amd", "nesdis")
@@ -78,13 +84,29 @@ _ORDERINGS: LRU[IntArray] = LRU()
 _PATTERNS: LRU[BlockPattern] = LRU()
 
 
+#: `edges_key`'s memo: (id(i), id(j), n) -> (weak references to i and j, digest)
+_EDGE_KEYS: LRU[tuple[weakref.ref, weakref.ref, bytes]] = LRU()
+
+
 def edges_key(i: IntArray, j: IntArray, n: int) -> bytes:
-    """A digest of the graph structure (n and the edge list)."""
+    """A digest of the graph structure (n and the edge list).
+
+    Remembered for the same two array objects (a graph's `i` and `j`, which the back-ends
+    treat as immutable), so the several systems of one solve hash the edge list once."""
+    memo_key = (id(i), id(j), n)
+    hit = _EDGE_KEYS.fetch(memo_key)
+    if hit is not None and hit[0]() is i and hit[1]() is j:
+        return hit[2]
     h = hashlib.blake2b(digest_size=16)
     h.update(np.int64(n).tobytes())
     h.update(np.ascontiguousarray(i, dtype=np.int64).tobytes())
     h.update(np.ascontiguousarray(j, dtype=np.int64).tobytes())
-    return h.digest()
+    digest = h.digest()
+    try:
+        _EDGE_KEYS.store(memo_key, (weakref.ref(i), weakref.ref(j), digest))
+    except TypeError:  # not weak-referenceable (a list): hashed every time
+        pass
+    return digest
 
 
 def node_adjacency(i: IntArray, j: IntArray, n: int) -> sp.csc_matrix:
@@ -150,6 +172,13 @@ def triangle(k: int) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
 
 
 @cache
+def upper_flat(k: int) -> IntArray:
+    """Flat positions in a 2k x 2k block of its `np.triu_indices(2k)` entries."""
+    rows, cols, _ = triangle(k)
+    return np.asarray(rows * 2 * k + cols, dtype=np.int64)
+
+
+@cache
 def mirrored(k: int) -> tuple[IntArray, IntArray]:
     """`BlockPattern.targets`' column layout: (columns of the upper-triangle entries (m,
     k (2k + 1)), flat positions in a 2k x 2k block) of each of its 4 k^2 entries, the upper
@@ -201,6 +230,8 @@ class BlockPattern:
         definite, and one triangle mirrored is exactly Hermitian.
         """
         B = np.asarray(blocks)
+        if self.operator is not None:
+            return self.upper_matrix(np.take(B.reshape(len(B), -1), upper_flat(self.k), axis=1))
         return self._scatter(np.take(B.reshape(len(B), -1), mirrored(self.k)[1], axis=1))
 
     def upper_matrix(self, upper: NDArray) -> sp.csc_matrix:
@@ -208,7 +239,58 @@ class BlockPattern:
         `np.triu_indices(2k)` order, real or complex: each entry is scattered to its place and,
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
-        return self._scatter(np.take(np.asarray(upper), mirrored(self.k)[0], axis=1))
+        U = np.asarray(upper)
+        operator = self.operator
+        if operator is None:
+            return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
+        symmetric, antisymmetric = operator
+        data = symmetric @ U.real.ravel()
+        if np.iscomplexobj(U):
+            data = data + 1j * (antisymmetric @ np.ascontiguousarray(U.imag).ravel())
+        M = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+        M.has_sorted_indices = True  # the pattern's rows are sorted: spares SciPy's check
+        return M
+
+    @cached_property
+    def diagonal_at(self) -> IntArray:
+        """(size,) the data position of each diagonal entry (every one is in the pattern)."""
+        columns = np.repeat(np.arange(self.size), np.diff(self.indptr))
+        at = np.flatnonzero(self.indices == columns)
+        assert len(at) == self.size
+        return at
+
+    def diagonal(self, M: sp.csc_matrix) -> FloatArray:
+        """The real diagonal of a matrix assembled in this pattern (`upper_matrix`)."""
+        return np.asarray(M.data[self.diagonal_at].real, dtype=np.float64)
+
+    @cached_property
+    def operator(self) -> tuple[sp.csr_matrix, sp.csr_matrix] | None:
+        """(S, S_anti), sparse (nnz, m k (2k + 1)) maps from the raveled upper triangles of
+        the edges' blocks to the matrix's data: S adds each entry at its place and each
+        off-diagonal one again at its mirror (the real part, or a real matrix), S_anti adds the
+        off-diagonal ones at their place and subtracts them at their mirror (the imaginary
+        part; the diagonal's is dropped). A sparse product sums in C what `np.bincount` would
+        (half the time on city10000's complex system). None above `OPERATOR_MAX` entries,
+        where the operator's memory (12 bytes an entry) is not worth it and `targets` are
+        scattered by `np.bincount` instead."""
+        k = self.k
+        n_up = k * (2 * k + 1)
+        both = self.targets.reshape(-1, 4 * k * k)
+        m = len(both)
+        if m * 4 * k * k > OPERATOR_MAX:
+            return None
+        columns, _ = mirrored(k)
+        source = (np.arange(m)[:, None] * n_up + columns[None, :]).ravel()
+        target = both.ravel()
+        valid = target < self.nnz
+        shape = (self.nnz, m * n_up)
+        S = sp.csr_matrix((np.ones(int(valid.sum())), (target[valid], source[valid])), shape)
+        off = triangle(k)[2]
+        sign = np.concatenate([np.where(off, 1.0, 0.0), -np.ones(int(off.sum()))])
+        signs = np.broadcast_to(sign, both.shape).ravel()
+        anti = valid & (signs != 0)
+        S_anti = sp.csr_matrix((signs[anti], (target[anti], source[anti])), shape)
+        return S, S_anti
 
     def _scatter(self, both: NDArray) -> sp.csc_matrix:
         """The matrix from `targets`' (m, 4 k^2) layout: the upper-triangle entries, then the
@@ -221,21 +303,30 @@ class BlockPattern:
             imag[:, :n_up][:, ~off] = 0.0
             imag[:, n_up:] *= -1.0
             data = data + 1j * np.bincount(self.targets, imag.ravel(), length)
-        return sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
+        M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
+        M.has_sorted_indices = True
+        return M
 
     def gather(self, full: NDArray) -> NDArray:
         """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""
-        out = np.empty((self.size, *np.shape(full)[1:]), dtype=np.asarray(full).dtype)
-        keep = self.index >= 0
-        out[self.index[keep]] = np.asarray(full)[keep]
+        full_at, reduced_at = self.kept
+        f = np.asarray(full)
+        out = np.empty((self.size, *f.shape[1:]), dtype=f.dtype)
+        out[reduced_at] = f[full_at]
         return out
+
+    @cached_property
+    def kept(self) -> tuple[IntArray, IntArray]:
+        """(the node-major positions of the unknowns not held, their reduced positions)."""
+        full_at = np.flatnonzero(self.index >= 0)
+        return full_at, self.index[full_at]
 
     def expand(self, reduced: NDArray) -> NDArray:
         """The full node-major vector of a reduced one, zeros at the fixed node."""
         r = np.asarray(reduced)
+        full_at, reduced_at = self.kept
         out = np.zeros((len(self.index), *r.shape[1:]), dtype=r.dtype)
-        keep = self.index >= 0
-        out[keep] = r[self.index[keep]]
+        out[full_at] = r[reduced_at]
         return out
 
     def reduce_matrix(self, H: sp.spmatrix) -> sp.csc_matrix:
@@ -381,6 +472,7 @@ def clear_caches() -> None:
     from linslam.linear.sparse_solve import clear_symbolic_cache
 
     _ORDERINGS.clear()
+    _EDGE_KEYS.clear()
     _NODE_PATTERNS.clear()
     _PATTERNS.clear()
     clear_symbolic_cache()

@@ -83,3 +83,28 @@ def test_load_metrics_rejects_other_files(tmp_path):
     q.write_text(json.dumps({"metrics": {"a": {"value": 1}}}))
     with pytest.raises(ValueError, match="'a' is malformed"):
         load_metrics(q)
+
+
+def test_the_reference_is_timed_in_the_contenders_rounds(monkeypatch):
+    import numpy as np
+
+    from tests.linslam.linear.builders import tree_with_chords
+
+    rng = np.random.default_rng(0)
+    graph = tree_with_chords(12, 4, rng, noise_rng=rng)
+    order: list[str] = []
+    clock = iter([1.0, 2.0, 10.0, 3.0, 5.0, 20.0, 2.0, 9.0, 30.0])  # build, factor, contender
+
+    def fake_timed(fn):
+        result = fn()
+        order.append(getattr(fn, "__name__", "?"))
+        return next(clock), result
+
+    monkeypatch.setattr(bench, "timed", fake_timed)
+    parts = {"build": lambda: "b", "factor": lambda: "f"}
+    contenders = [bench.Contender("linear-paper", "linear-paper", {})]
+    runs, ref = bench.time_contenders(graph, contenders, 3, parts)
+    assert len(order) == 9  # three rounds of (build, factor, contender), interleaved
+    assert ref["build_s"] == 2.0 and ref["factor_s"] == 5.0
+    assert ref["total_s"] == 8.0  # the median of the per-round sums 3, 8, 11, not 2 + 5
+    assert runs["linear-paper"]["total"] == [10.0, 20.0, 30.0]

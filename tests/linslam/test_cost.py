@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 
 from linslam import se2
-from linslam.cost import edge_residuals, graph_cost
+from linslam.cost import edge_costs, edge_residuals, graph_cost
 from linslam.graph import PoseGraph
 
 
@@ -42,3 +42,13 @@ def test_residual_zero_at_noise_free_truth():
     g = PoseGraph(n, i, j, se2.between(truth[i], truth[j]), np.tile(np.eye(3), (n - 1, 1, 1)))
     assert np.abs(edge_residuals(g, truth)).max() < 1e-12
     assert graph_cost(g, truth) < 1e-24
+
+
+def test_edge_costs_are_the_quadratic_form_of_the_composed_residual():
+    rng = np.random.default_rng(9)
+    g, truth = random_graph(rng, n=40, extra=30)
+    poses = se2.compose(truth, rng.normal(scale=0.5, size=truth.shape))
+    e = se2.log(se2.between(g.measurement, se2.between(poses[g.i], poses[g.j])))
+    ref = 0.5 * np.einsum("mi,mij,mj->m", e, g.information, e)
+    np.testing.assert_allclose(edge_costs(g, poses), ref, rtol=1e-12)
+    np.testing.assert_allclose(edge_residuals(g, poses), e, atol=1e-12)

@@ -235,3 +235,13 @@ def test_log_translation_inverse_is_logs_translation_part():
     V_inv = se2.log_translation_inverse(T[:, 2])
     np.testing.assert_allclose(np.einsum("mab,mb->ma", V_inv, T[:, :2]), se2.log(T)[:, :2],
                                atol=1e-12)
+
+
+@given(pose_batches(12), pose_batches(12), pose_batches(12))
+def test_edge_residual_is_log_of_the_measured_between(A, B, Z):
+    Z[:4] = se2.compose(se2.between(A[:4], B[:4]), Z[:4] * 1e-7)  # residual angles near 0
+    Z[4:6, 2] = se2.wrap_angle(B[4:6, 2] - A[4:6, 2] - np.pi + 1e-12)  # and near +-pi
+    ref = se2.log(se2.between(Z, se2.between(A, B)))
+    got = se2.edge_residual(A, B, Z)
+    assert close(got, ref)
+    assert np.all(got[:, 2] >= -np.pi) and np.all(got[:, 2] < np.pi)

@@ -165,3 +165,27 @@ def test_gauss_newton_step_is_halved_until_the_cost_drops():
     else:
         assert 0 < alpha < 1 and after < before
         assert np.allclose(new, se2.compose(start, se2.exp(alpha * delta)))
+
+
+def test_the_written_out_normal_blocks_equal_the_batched_products():
+    from linslam.linear.refine import (
+        difference_normal_upper,
+        edge_normal_blocks,
+        edge_normal_upper,
+    )
+    from linslam.linear.structure import upper_flat
+
+    rng = np.random.default_rng(12)
+    m = 50
+    B = rng.normal(size=(m, 2, 2))
+    W = B @ np.swapaxes(B, 1, 2) + np.eye(2)
+    A = rng.normal(size=(m, 2, 2))
+    full = edge_normal_blocks(-A, A, W).reshape(m, -1)[:, upper_flat(2)]
+    np.testing.assert_allclose(difference_normal_upper(A, W), full, rtol=1e-12,
+                               atol=1e-12 * np.abs(full).max())
+    Ai, Aj = rng.normal(size=(m, 3, 3)), rng.normal(size=(m, 3, 3))
+    W3 = np.tile(np.diag([2.0, 3.0, 5.0]), (m, 1, 1))
+    J = np.concatenate([Ai, Aj], axis=2)
+    ref = np.einsum("mar,mab,mbc->mrc", J, W3, J).reshape(m, -1)[:, upper_flat(3)]
+    np.testing.assert_allclose(edge_normal_upper(Ai, Aj, W3), ref, rtol=1e-12,
+                               atol=1e-12 * np.abs(ref).max())

@@ -109,6 +109,10 @@ def test_virtual_system_matches_dense_lstsq(solver, ordering, with_gps):
     assert np.allclose(sol.virtual1[~free], unit)
     if with_gps:
         assert np.allclose(sol.virtual0[free], ref[:, 1], atol=1e-9 * np.abs(ref).max())
+    for rho in (0.5, 3.0):  # the residual the solve keeps is A v(rho) - rhs
+        direct = A @ (sol.virtual0 + rho * sol.virtual1) - system.rhs
+        np.testing.assert_allclose(sol.residual(system, rho), direct, rtol=0,
+                                   atol=1e-12 * (1 + np.abs(direct).max()))
 
 
 @needs_cholmod
@@ -207,3 +211,53 @@ def test_auto_ordering_takes_the_cheapest_candidate_factor():
     assert dense_factor_flops(g.i, g.j, g.n_poses, perm) == min(flops.values())
     structure.clear_caches()
     assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "auto"), perm)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+@pytest.mark.parametrize("complex_blocks", [False, True])
+def test_the_sparse_operator_assembles_what_bincount_scatters(k, complex_blocks, monkeypatch):
+    from linslam.linear.refine import edge_normal_blocks
+
+    g = noisy_graph(3)
+    rng = np.random.default_rng(11)
+    m, n = g.n_edges, g.n_poses
+    J = rng.normal(size=(m, 2 * k, 2 * k))
+    if complex_blocks:
+        J = J + 1j * rng.normal(size=J.shape)
+    blocks = np.swapaxes(J.conj(), 1, 2) @ J  # Hermitian positive semidefinite
+    rows, cols, _ = structure.triangle(k)
+    upper = blocks[:, rows, cols]
+    pattern = structure.block_pattern(g.i, g.j, n, k, 6, "amd")
+    assert pattern.operator is not None
+    with_operator = pattern.upper_matrix(upper)
+    monkeypatch.setattr(structure, "OPERATOR_MAX", 0)
+    fresh = structure.BlockPattern(pattern.n, pattern.k, pattern.fixed, pattern.index,
+                                   pattern.indptr, pattern.indices, pattern.targets, pattern.key)
+    assert fresh.operator is None
+    with_bincount = fresh.upper_matrix(upper)
+    dense = with_operator.toarray()
+    np.testing.assert_allclose(dense, with_bincount.toarray(), rtol=1e-13,
+                               atol=1e-13 * np.abs(dense).max())
+    assert np.array_equal(dense, dense.conj().T)
+    assert np.all(np.diag(dense).imag == 0)
+    # full blocks read through their upper triangle give the same matrix
+    np.testing.assert_array_equal(pattern.matrix(blocks).toarray(), dense)
+    np.testing.assert_array_equal(pattern.diagonal(with_operator), np.diag(dense).real)
+    if not complex_blocks:  # and the blocks of a real Jacobian, assembled the slow way
+        Ai, Aj = J[:, :, :k], J[:, :, k:]
+        np.testing.assert_allclose(pattern.matrix(edge_normal_blocks(Ai, Aj, np.tile(
+            np.eye(2 * k), (m, 1, 1)))).toarray(), dense, rtol=1e-12, atol=1e-12 * np.abs(
+            dense).max())
+
+
+def test_edges_key_is_remembered_per_array_object_and_edges_are_read_only():
+    g = noisy_graph(4)
+    fresh = structure.edges_key(g.i.copy(), g.j.copy(), g.n_poses)
+    assert structure.edges_key(g.i, g.j, g.n_poses) == fresh
+    assert structure.edges_key(g.i, g.j, g.n_poses) == fresh  # the remembered digest
+    other_j = g.j.copy()
+    other_j[0] = (other_j[0] + 1) % g.n_poses
+    assert structure.edges_key(g.i, other_j, g.n_poses) != fresh  # another object: re-hashed
+    assert structure.edges_key(g.i, g.j, g.n_poses + 1) != fresh
+    with pytest.raises(ValueError):
+        g.i[0] = 1  # the memo's premise: a graph's edge list cannot change in place

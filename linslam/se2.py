@@ -13,11 +13,17 @@ from numpy.typing import ArrayLike
 
 from linslam.types import ComplexArray, FloatArray
 
+TWO_PI = 2.0 * np.pi
+
 
 def wrap_angle(theta: ArrayLike) -> FloatArray:
     """Angles wrapped to [-pi, pi)."""
     t = np.asarray(theta, dtype=np.float64)
-    return (t + np.pi) % (2.0 * np.pi) - np.pi
+    # t - 2 pi floor((t + pi) / 2 pi): a fifth of the time of the float remainder; rounding
+    # can leave a value an ulp outside [-pi, pi), which the two clamps put back
+    w = t - TWO_PI * np.floor((t + np.pi) * (1.0 / TWO_PI))
+    w = np.where(w < -np.pi, w + TWO_PI, w)
+    return np.where(w >= np.pi, w - TWO_PI, w)
 
 
 def compose(T_a_b: ArrayLike, T_b_c: ArrayLike) -> FloatArray:
@@ -53,11 +59,15 @@ def between(T_w_i: ArrayLike, T_w_j: ArrayLike) -> FloatArray:
 
 def sinc_terms(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(sin(t)/t, (1 - cos(t))/t), with their series near t = 0."""
+    theta = np.asarray(theta, dtype=np.float64)
     small = np.abs(theta) < 1e-5
+    if not small.any():  # the common case: no series, no masked copies
+        half = np.sin(theta / 2.0)
+        # 2 sin^2(t/2) = 1 - cos(t) without the cancellation at small t
+        return np.sin(theta) / theta, 2.0 * half * half / theta
     t = np.where(small, 1.0, theta)
     t2 = theta * theta
     a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
-    # 2 sin^2(t/2) = 1 - cos(t) without the cancellation at small t
     b = np.where(small, theta / 2.0 - theta * t2 / 24.0, 2.0 * np.sin(t / 2.0) ** 2 / t)
     return a, b
 

@@ -123,31 +123,38 @@ def edge_blocks(system: EquationSystem, i: IntArray, j: IntArray) -> ComplexArra
 
     Row 0 of an edge is (a0, a1, a2, 0) on (p_ix, p_iy, p_jx, p_jy), row 1 (b0, b1, 0, b2),
     with weights w0, w1: the entries are written out, 14 products per edge instead of a
-    batched 4 x 4 matrix product."""
+    batched 4 x 4 matrix product. The coefficients are `system.edge_coefficients` where the
+    build kept them, else they are read from the matrix after checking its layout."""
     m = len(i)
-    A = system.matrix
-    if A.shape[0] < 2 * m or not np.array_equal(A.indptr[: 2 * m + 1], np.arange(2 * m + 1) * 3):
-        return None
-    cols = np.empty((m, 2, 3), dtype=np.int64)
-    cols[:, :, 0], cols[:, :, 1] = (2 * i)[:, None], (2 * i + 1)[:, None]
-    cols[:, 0, 2], cols[:, 1, 2] = 2 * j, 2 * j + 1
-    if not np.array_equal(A.indices[: 6 * m], cols.reshape(-1)):
-        return None
-    data = A.data[: 6 * m].reshape(m, 2, 3)
     w = system.weight[: 2 * m].reshape(m, 2)
-    a, b = data[:, 0], data[:, 1]
-    wa, wb = w[:, :1] * a.conj(), w[:, 1:] * b.conj()  # conj(J) W, row by row
+    if system.edge_coefficients is not None and len(system.edge_coefficients[0]) == m:
+        a0, a1, a2, b0, b1, b2 = system.edge_coefficients
+    else:
+        A = system.matrix
+        if A.shape[0] < 2 * m or not np.array_equal(A.indptr[: 2 * m + 1],
+                                                    np.arange(2 * m + 1) * 3):
+            return None
+        cols = np.empty((m, 2, 3), dtype=np.int64)
+        cols[:, :, 0], cols[:, :, 1] = (2 * i)[:, None], (2 * i + 1)[:, None]
+        cols[:, 0, 2], cols[:, 1, 2] = 2 * j, 2 * j + 1
+        if not np.array_equal(A.indices[: 6 * m], cols.reshape(-1)):
+            return None
+        data = A.data[: 6 * m].reshape(m, 2, 3)
+        a0, a1, a2, b0, b1, b2 = (data[:, r, c] for r in (0, 1) for c in (0, 1, 2))
+    w0, w1 = w[:, 0], w[:, 1]
+    wa0, wa1, wa2 = w0 * a0.conj(), w0 * a1.conj(), w0 * a2.conj()  # conj(J) W, row by row
+    wb0, wb1, wb2 = w1 * b0.conj(), w1 * b1.conj(), w1 * b2.conj()
     U = np.empty((m, 10), dtype=np.complex128)
-    U[:, 0] = wa[:, 0] * a[:, 0] + wb[:, 0] * b[:, 0]  # (0, 0)
-    U[:, 1] = wa[:, 0] * a[:, 1] + wb[:, 0] * b[:, 1]  # (0, 1)
-    U[:, 2] = wa[:, 0] * a[:, 2]  # (0, 2)
-    U[:, 3] = wb[:, 0] * b[:, 2]  # (0, 3)
-    U[:, 4] = wa[:, 1] * a[:, 1] + wb[:, 1] * b[:, 1]  # (1, 1)
-    U[:, 5] = wa[:, 1] * a[:, 2]  # (1, 2)
-    U[:, 6] = wb[:, 1] * b[:, 2]  # (1, 3)
-    U[:, 7] = wa[:, 2] * a[:, 2]  # (2, 2)
+    U[:, 0] = wa0 * a0 + wb0 * b0  # (0, 0)
+    U[:, 1] = wa0 * a1 + wb0 * b1  # (0, 1)
+    U[:, 2] = wa0 * a2  # (0, 2)
+    U[:, 3] = wb0 * b2  # (0, 3)
+    U[:, 4] = wa1 * a1 + wb1 * b1  # (1, 1)
+    U[:, 5] = wa1 * a2  # (1, 2)
+    U[:, 6] = wb1 * b2  # (1, 3)
+    U[:, 7] = wa2 * a2  # (2, 2)
     U[:, 8] = 0.0  # (2, 3): no row holds both p_jx and p_jy
-    U[:, 9] = wb[:, 2] * b[:, 2]  # (3, 3)
+    U[:, 9] = wb2 * b2  # (3, 3)
     return U
 
 

@@ -8,6 +8,7 @@ was chosen and where it leaves the budget).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Literal, get_args
 
@@ -306,6 +307,7 @@ def best_preset() -> LinearConfig:
 PRESETS = {"paper": paper_preset, "best": best_preset}
 
 
+@functools.lru_cache(maxsize=64)
 def preset_name(config: LinearConfig) -> str:
     """"paper" or "best" when `config` equals that preset (the anchor and solver aside),
     else "custom"."""

@@ -63,6 +63,11 @@ class EquationSystem:
     """The edge each equation comes from, shape (k,); -1 for other sources (GPS)."""
     degenerate: NDArray[np.int8]
     """REGULAR, COINCIDES_X (p_ix = p_k) or COINCIDES_Y (p_iy = p_k) per equation (paper form)."""
+    edge_coefficients: tuple[ComplexArray, ...] | None = None
+    """(a0, a1, a2, b0, b1, b2), each (m,), when the first 2m rows are `build_edge_equations`'
+    edge equations of the graph's m edges: row 2e is a0 p_ix + a1 p_iy + a2 p_jx, row 2e + 1
+    is b0 p_ix + b1 p_iy + b2 p_jy (the same values as in `matrix`, kept contiguous for the
+    per-edge normal blocks); None otherwise."""
 
     @property
     def n_equations(self) -> int:
@@ -172,6 +177,7 @@ def build_edge_equations(
         weight=weight,
         edge=np.repeat(np.arange(m, dtype=np.int64), 2),
         degenerate=degenerate,
+        edge_coefficients=(*cx[:3], *cy[:3]),
     )
 
 
@@ -229,6 +235,7 @@ def stack(*systems: EquationSystem) -> EquationSystem:
         weight=np.concatenate([s.weight for s in systems]),
         edge=np.concatenate([s.edge for s in systems]),
         degenerate=np.concatenate([s.degenerate for s in systems]),
+        edge_coefficients=systems[0].edge_coefficients if systems else None,
     )
 
 

@@ -78,9 +78,22 @@ def rotations_svd(
     virtual_y: ComplexArray,
     axis_length: float,
 ) -> FloatArray:
-    """Procedure 9: the heading of every frame in the global frame, shape (n,)."""
-    node, P, Q = correspondences(graph, positions, virtual_x, virtual_y, axis_length)
-    return closed_form_angles(node, P, Q, graph.n_poses)
+    """Procedure 9: the heading of every frame in the global frame, shape (n,).
+
+    `closed_form_angles` over `correspondences`, summed by parts without concatenating them:
+    the virtual points' pairs give L (p_ix - p_i) - i L (p_iy - p_i) at every node directly,
+    the edges' one complex `bincount` at each end."""
+    n = graph.n_poses
+    i, j = graph.i, graph.j
+    z = graph.measurement
+    t = z[:, 0] + 1j * z[:, 1]
+    d = positions[j] - positions[i]
+    at_i = d * np.conj(t)  # P = p_j - p_i, Q = t
+    at_j = d * (np.exp(1j * z[:, 2]) * np.conj(t))  # P = p_i - p_j, Q = -conj(r) t
+    s = axis_length * ((virtual_x - positions) - 1j * (virtual_y - positions))
+    s = s + (np.bincount(i, at_i.real, n) + np.bincount(j, at_j.real, n)) + 1j * (
+        np.bincount(i, at_i.imag, n) + np.bincount(j, at_j.imag, n))
+    return np.angle(s)
 
 
 def kabsch_angles(node: IntArray, P: ComplexArray, Q: ComplexArray, n: int) -> FloatArray:

@@ -35,9 +35,14 @@ def noisy_solution(seed: int, L: float = 1.0):
 
 @pytest.mark.parametrize("terms", ["J1+J2", "J1", "J2"])
 @pytest.mark.parametrize("L", [1.0, 3.0])
-def test_quartic_coefficients_reproduce_J(terms, L):
+@pytest.mark.parametrize("homogeneous", [False, True])
+def test_quartic_coefficients_reproduce_J(terms, L, homogeneous):
     g, v0, v1 = noisy_solution(0, L)
+    if homogeneous:  # the even polynomial's own path
+        v0 = np.zeros_like(v0)
     coeffs = scale_polynomial(g, v0, v1, L, terms)
+    if homogeneous:
+        assert coeffs[1] == 0 and coeffs[3] == 0
     for rho in (-1.3, 0.0, 0.4, 1.0, 2.7):
         direct = J_direct(g, v0, v1, L, rho, terms)
         assert np.polyval(coeffs, rho) == pytest.approx(direct, rel=1e-10)

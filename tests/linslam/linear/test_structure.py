@@ -184,6 +184,15 @@ def test_virtual_blocks_give_the_sliced_complex_normal_matrix_exactly_hermitian(
     dense = M.toarray()
     assert np.array_equal(dense, dense.conj().T)
     assert np.all(np.diag(dense).imag == 0)
+    # without the build's kept coefficients the blocks are read from the matrix: the same
+    from dataclasses import replace
+
+    from linslam.linear.backend import edge_blocks
+
+    bare = replace(system, edge_coefficients=None)
+    np.testing.assert_array_equal(edge_blocks(bare, g.i, g.j), edge_blocks(system, g.i, g.j))
+    shuffled = replace(bare, matrix=sp.csr_matrix(system.matrix[::-1]))
+    assert edge_blocks(shuffled, g.i, g.j) is None  # rows not in the build's layout
 
 
 def dense_factor_flops(i, j, n, perm):

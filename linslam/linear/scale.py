@@ -8,7 +8,8 @@ p(rho) = a + rho b with a = N v0, b = N v1. Then
     J2 = sum_ij (|p_i - p_j|^2 - |t_ij|^2)^2                        (edge lengths)
 
 (the paper has L = 1). Each |d(rho)|^2 = |alpha + rho beta|^2 is a quadratic in rho, so J is a
-quartic and dJ/drho = 0 a cubic. Its roots come from `np.roots`; complex roots are discarded,
+quartic and dJ/drho = 0 a cubic. Its roots come from `np.roots` (in closed form when J is
+even, as for homogeneous equations); complex roots are discarded,
 and of the real ones the minimum of J with J'' > 0 and rho > 0 is chosen (rho < 0 turns the
 anchor frame by pi; in the homogeneous case J is even and -rho is the same map). Because
 p_i is defined by p_iy - p_i = i (p_ix - p_i), both J1 terms of a node are equal.
@@ -124,7 +125,13 @@ def choose_scale(coefficients: FloatArray) -> ScaleChoice:
     dJ = np.polyder(J)
     d2J = np.polyder(dJ)
     nonzero = np.flatnonzero(dJ != 0)
-    roots = np.roots(dJ[nonzero[0] :]) if len(nonzero) else np.zeros(0)
+    if J[0] != 0 and J[1] == 0 and J[3] == 0:
+        # even quartic (homogeneous equations): dJ/drho = 2 rho (2 A rho^2 + C), roots 0 and
+        # +-sqrt(-C / 2A) in closed form (what np.roots finds, without its eigenvalue solve)
+        half = np.sqrt(complex(-J[2] / (2.0 * J[0])))
+        roots = np.array([half, -half, 0j]) if J[2] != 0 else np.zeros(3, dtype=np.complex128)
+    else:
+        roots = np.roots(dJ[nonzero[0] :]) if len(nonzero) else np.zeros(0)
     roots = np.asarray(roots, dtype=np.complex128)
     is_real = np.abs(roots.imag) <= REAL_ROOT_TOL * np.maximum(1.0, np.abs(roots))
     x = roots.real

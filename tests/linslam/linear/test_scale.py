@@ -117,3 +117,14 @@ def test_scale_terms_none_keeps_the_anchor_scale():
     rho = fitted.diagnostics["rho"]
     assert rho != pytest.approx(1.0, abs=1e-6)
     assert np.allclose(fitted.diagnostics["virtual_x"], rho * fixed.diagnostics["virtual_x"])
+
+
+@pytest.mark.parametrize("C", [-3.0, 2.0, 0.0])
+def test_even_quartic_roots_in_closed_form_are_np_roots(C):
+    coefficients = np.array([1.5, 0.0, C, 0.0, 7.0])
+    choice = choose_scale(coefficients)
+    ref = np.roots(np.polyder(coefficients))
+    got = np.sort_complex(choice.roots)
+    np.testing.assert_allclose(got, np.sort_complex(ref.astype(complex)), atol=1e-7)
+    if C < 0:  # minima at +-sqrt(-C / 2A): the positive one is taken
+        assert choice.rho == pytest.approx(np.sqrt(-C / 3.0), rel=1e-14)

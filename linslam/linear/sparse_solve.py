@@ -140,7 +140,8 @@ def factorize(
     arguments.
     """
     backend = resolve_solver(solver)
-    M = sp.csc_matrix(M)
+    if not isinstance(M, sp.csc_matrix):  # (a copy would forget that its indices are sorted)
+        M = sp.csc_matrix(M)
     if M.shape[0] == 0:  # nothing to solve
         return Factorization(backend, lambda b: np.zeros_like(b), 1.0)
     diag = M.diagonal().real if diagonal is None else diagonal

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from linslam.errors import SolverError
 from linslam.graph import PoseGraph
 from linslam.linear.config import ScaleTerms
 from linslam.linear.equations import node_positions
@@ -122,6 +123,11 @@ def homogeneous_polynomial(
 def choose_scale(coefficients: FloatArray) -> ScaleChoice:
     """Solve dJ/drho = 0 and pick the minimising real root (Procedure 7)."""
     J = np.asarray(coefficients, dtype=np.float64)
+    if not np.all(np.isfinite(J)):
+        raise SolverError(
+            f"linear failed: the scale polynomial J(rho) is not finite ({J.tolist()}): an "
+            "overflow in the distances (coordinates near the largest double)"
+        )
     dJ = np.polyder(J)
     d2J = np.polyder(dJ)
     nonzero = np.flatnonzero(dJ != 0)

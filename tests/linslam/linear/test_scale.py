@@ -128,3 +128,10 @@ def test_even_quartic_roots_in_closed_form_are_np_roots(C):
     np.testing.assert_allclose(got, np.sort_complex(ref.astype(complex)), atol=1e-7)
     if C < 0:  # minima at +-sqrt(-C / 2A): the positive one is taken
         assert choice.rho == pytest.approx(np.sqrt(-C / 3.0), rel=1e-14)
+
+
+def test_a_non_finite_polynomial_is_refused_by_name():
+    from linslam.errors import SolverError
+
+    with pytest.raises(SolverError, match="J\\(rho\\) is not finite"):
+        choose_scale(np.array([1.0, 0.0, -np.inf, 0.0, np.inf]))

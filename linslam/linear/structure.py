@@ -179,6 +179,21 @@ def upper_flat(k: int) -> IntArray:
 
 
 @cache
+def _operator_layout(k: int) -> tuple[IntArray, IntArray, FloatArray]:
+    """`BlockPattern.operator`'s column layout per edge: (entries per upper-triangle entry, 1
+    or 2; the `targets` column of each entry, the place then the mirror; the imaginary
+    part's sign of each)."""
+    rows, cols, off = triangle(k)
+    n_up = len(rows)
+    mirror = n_up + np.cumsum(off) - 1  # targets' column of each off-diagonal entry's mirror
+    layout, sign = [], []
+    for u in range(n_up):
+        layout += [u, int(mirror[u])] if off[u] else [u]
+        sign += [1.0, -1.0] if off[u] else [0.0]
+    return np.where(off, 2, 1), np.array(layout, dtype=np.int64), np.array(sign)
+
+
+@cache
 def mirrored(k: int) -> tuple[IntArray, IntArray]:
     """`BlockPattern.targets`' column layout: (columns of the upper-triangle entries (m,
     k (2k + 1)), flat positions in a 2k x 2k block) of each of its 4 k^2 entries, the upper
@@ -243,13 +258,47 @@ class BlockPattern:
         operator = self.operator
         if operator is None:
             return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
-        symmetric, antisymmetric = operator
-        data = symmetric @ U.real.ravel()
+        data = operator @ U.real.ravel()
         if np.iscomplexobj(U):
-            data = data + 1j * (antisymmetric @ np.ascontiguousarray(U.imag).ravel())
-        M = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+            data = data + 1j * (self.antisymmetric_operator @ np.ascontiguousarray(U.imag).ravel())
+        M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
         M.has_sorted_indices = True  # the pattern's rows are sorted: spares SciPy's check
         return M
+
+    @cached_property
+    def operator(self) -> sp.csc_matrix | None:
+        """S, sparse (nnz + 1, m k (2k + 1)): the map from the raveled upper triangles of the
+        edges' blocks to the matrix's data, which adds each entry at its place and each
+        off-diagonal one again at its mirror (the real part, or a real matrix); row nnz
+        collects the entries on the held node, dropped. A sparse product sums in C what
+        `np.bincount` would (half the time on city10000's complex system). Built in CSC form
+        straight from `targets` (one or two rows per column, no sort). None above
+        `OPERATOR_MAX` entries, where its memory (12 bytes an entry) is not worth it and
+        `targets` are scattered by `np.bincount` instead."""
+        k = self.k
+        both = self.targets.reshape(-1, 4 * k * k)
+        m = len(both)
+        if m * 4 * k * k > OPERATOR_MAX:
+            return None
+        per_column, layout, _ = _operator_layout(k)
+        indptr = np.zeros(m * len(per_column) + 1, dtype=np.int64)
+        np.cumsum(np.tile(per_column, m), out=indptr[1:])
+        index_type = np.int32 if self.nnz < np.iinfo(np.int32).max else np.int64
+        indices = np.take(both, layout, axis=1).astype(index_type).ravel()
+        return sp.csc_matrix((np.ones(len(indices)), indices, indptr.astype(index_type)),
+                             shape=(self.nnz + 1, m * len(per_column)))
+
+    @cached_property
+    def antisymmetric_operator(self) -> sp.csc_matrix:
+        """S_anti, `operator`'s structure with the imaginary part's signs: + at an
+        off-diagonal entry's place, - at its mirror, 0 on the diagonal (whose imaginary part,
+        rounding in a Hermitian product, is dropped). Built when a complex matrix is first
+        assembled."""
+        S = self.operator
+        assert S is not None
+        sign = _operator_layout(self.k)[2]
+        return sp.csc_matrix((np.tile(sign, S.shape[1] // len(_operator_layout(self.k)[0])),
+                              S.indices, S.indptr), shape=S.shape)
 
     @cached_property
     def diagonal_at(self) -> IntArray:
@@ -262,35 +311,6 @@ class BlockPattern:
     def diagonal(self, M: sp.csc_matrix) -> FloatArray:
         """The real diagonal of a matrix assembled in this pattern (`upper_matrix`)."""
         return np.asarray(M.data[self.diagonal_at].real, dtype=np.float64)
-
-    @cached_property
-    def operator(self) -> tuple[sp.csr_matrix, sp.csr_matrix] | None:
-        """(S, S_anti), sparse (nnz, m k (2k + 1)) maps from the raveled upper triangles of
-        the edges' blocks to the matrix's data: S adds each entry at its place and each
-        off-diagonal one again at its mirror (the real part, or a real matrix), S_anti adds the
-        off-diagonal ones at their place and subtracts them at their mirror (the imaginary
-        part; the diagonal's is dropped). A sparse product sums in C what `np.bincount` would
-        (half the time on city10000's complex system). None above `OPERATOR_MAX` entries,
-        where the operator's memory (12 bytes an entry) is not worth it and `targets` are
-        scattered by `np.bincount` instead."""
-        k = self.k
-        n_up = k * (2 * k + 1)
-        both = self.targets.reshape(-1, 4 * k * k)
-        m = len(both)
-        if m * 4 * k * k > OPERATOR_MAX:
-            return None
-        columns, _ = mirrored(k)
-        source = (np.arange(m)[:, None] * n_up + columns[None, :]).ravel()
-        target = both.ravel()
-        valid = target < self.nnz
-        shape = (self.nnz, m * n_up)
-        S = sp.csr_matrix((np.ones(int(valid.sum())), (target[valid], source[valid])), shape)
-        off = triangle(k)[2]
-        sign = np.concatenate([np.where(off, 1.0, 0.0), -np.ones(int(off.sum()))])
-        signs = np.broadcast_to(sign, both.shape).ravel()
-        anti = valid & (signs != 0)
-        S_anti = sp.csr_matrix((signs[anti], (target[anti], source[anti])), shape)
-        return S, S_anti
 
     def _scatter(self, both: NDArray) -> sp.csc_matrix:
         """The matrix from `targets`' (m, 4 k^2) layout: the upper-triangle entries, then the

@@ -66,8 +66,9 @@ class EquationSystem:
     edge_coefficients: tuple[ComplexArray, ...] | None = None
     """(a0, a1, a2, b0, b1, b2), each (m,), when the first 2m rows are `build_edge_equations`'
     edge equations of the graph's m edges: row 2e is a0 p_ix + a1 p_iy + a2 p_jx, row 2e + 1
-    is b0 p_ix + b1 p_iy + b2 p_jy (the same values as in `matrix`, kept contiguous for the
-    per-edge normal blocks); None otherwise."""
+    is b0 p_ix + b1 p_iy + b2 p_jy (the values of `matrix`, kept apart from it: SciPy sorts a
+    CSR matrix's rows in place on operations as plain as `abs`, which would reorder views of
+    its data); None otherwise."""
 
     @property
     def n_equations(self) -> int:

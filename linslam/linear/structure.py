@@ -7,7 +7,8 @@ block removed. All three have the node graph's pattern expanded by a k x k block
 fill-reducing ordering of the n-node graph (`node_ordering`), expanded per block, serves them
 all. `block_pattern` turns it into a `BlockPattern`: the CSC pattern of the reduced,
 permuted normal matrix and the position of every entry of every edge's 2k x 2k block in it,
-so a normal matrix is assembled by one `bincount` and never sliced (`H[keep][:, keep]`).
+so a normal matrix is assembled by one sparse product (`BlockPattern.operator`, cached with the
+pattern; one `bincount` for very large graphs) and never sliced (`H[keep][:, keep]`).
 Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
 noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
 caches the symbolic factorization by the pattern in the same way.
@@ -45,7 +46,8 @@ METIS_ABOVE = 50_000
 
 #: patterns whose edges' blocks hold more entries (m 4 k^2) than this are assembled by
 #: `np.bincount` instead of a cached sparse operator (`BlockPattern.operator`): 12 bytes an
-#: entry, 48 MB here, built in O(entries) once per structure
+#: entry (8 more for a complex system's imaginary part), at most 48 (80) MB, built in
+#: O(entries) once per structure; measured, it raises the solve's peak on city10000 by 17 MB
 OPERATOR_MAX = 4_000_000
 
 #: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
@@ -304,7 +306,7 @@ class BlockPattern:
     def diagonal_at(self) -> IntArray:
         """(size,) the data position of each diagonal entry (every one is in the pattern)."""
         columns = np.repeat(np.arange(self.size), np.diff(self.indptr))
-        at = np.flatnonzero(self.indices == columns)
+        at = np.flatnonzero(self.indices == columns).astype(self.indices.dtype)
         assert len(at) == self.size
         return at
 
@@ -338,8 +340,9 @@ class BlockPattern:
     @cached_property
     def kept(self) -> tuple[IntArray, IntArray]:
         """(the node-major positions of the unknowns not held, their reduced positions)."""
-        full_at = np.flatnonzero(self.index >= 0)
-        return full_at, self.index[full_at]
+        small = np.int32 if len(self.index) < np.iinfo(np.int32).max else np.int64
+        full_at = np.flatnonzero(self.index >= 0).astype(small)
+        return full_at, self.index[full_at].astype(small)
 
     def expand(self, reduced: NDArray) -> NDArray:
         """The full node-major vector of a reduced one, zeros at the fixed node."""

@@ -303,7 +303,7 @@ class BlockPattern:
                               S.indices, S.indptr), shape=S.shape)
 
     @cached_property
-    def diagonal_at(self) -> IntArray:
+    def diagonal_at(self) -> SparseIndexArray:
         """(size,) the data position of each diagonal entry (every one is in the pattern)."""
         columns = np.repeat(np.arange(self.size), np.diff(self.indptr))
         at = np.flatnonzero(self.indices == columns).astype(self.indices.dtype)
@@ -338,11 +338,12 @@ class BlockPattern:
         return out
 
     @cached_property
-    def kept(self) -> tuple[IntArray, IntArray]:
+    def kept(self) -> tuple[SparseIndexArray, SparseIndexArray]:
         """(the node-major positions of the unknowns not held, their reduced positions)."""
-        small = np.int32 if len(self.index) < np.iinfo(np.int32).max else np.int64
-        full_at = np.flatnonzero(self.index >= 0).astype(small)
-        return full_at, self.index[full_at].astype(small)
+        full_at = np.flatnonzero(self.index >= 0)
+        if len(self.index) < np.iinfo(np.int32).max:  # half the memory
+            return full_at.astype(np.int32), self.index[full_at].astype(np.int32)
+        return full_at, self.index[full_at]
 
     def expand(self, reduced: NDArray) -> NDArray:
         """The full node-major vector of a reduced one, zeros at the fixed node."""

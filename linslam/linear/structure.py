@@ -306,9 +306,9 @@ class BlockPattern:
     def diagonal_at(self) -> SparseIndexArray:
         """(size,) the data position of each diagonal entry (every one is in the pattern)."""
         columns = np.repeat(np.arange(self.size), np.diff(self.indptr))
-        at = np.flatnonzero(self.indices == columns).astype(self.indices.dtype)
+        at = np.flatnonzero(self.indices == columns)
         assert len(at) == self.size
-        return at
+        return at.astype(np.int32) if len(self.indices) < np.iinfo(np.int32).max else at
 
     def diagonal(self, M: sp.csc_matrix) -> FloatArray:
         """The real diagonal of a matrix assembled in this pattern (`upper_matrix`)."""

@@ -45,9 +45,9 @@ against 2.81e5, 4.65e4 against 5.04e4)."""
 METIS_ABOVE = 50_000
 
 #: patterns whose edges' blocks hold more entries (m 4 k^2) than this are assembled by
-#: `np.bincount` instead of a cached sparse operator (`BlockPattern.operator`): 12 bytes an
-#: entry (8 more for a complex system's imaginary part), at most 48 (80) MB, built in
-#: O(entries) once per structure; measured, it raises the solve's peak on city10000 by 17 MB
+#: `np.bincount` instead of a cached sparse operator (`BlockPattern.operator`, and
+#: `complex_operator` with 7 entries for every 4 of it): 12 bytes an entry, at most 48 (84)
+#: MB, built in O(entries) once per structure
 OPERATOR_MAX = 4_000_000
 
 #: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
@@ -181,18 +181,34 @@ def upper_flat(k: int) -> IntArray:
 
 
 @cache
-def _operator_layout(k: int) -> tuple[IntArray, IntArray, FloatArray]:
-    """`BlockPattern.operator`'s column layout per edge: (entries per upper-triangle entry, 1
-    or 2; the `targets` column of each entry, the place then the mirror; the imaginary
-    part's sign of each)."""
-    rows, cols, off = triangle(k)
-    n_up = len(rows)
+def _operator_layout(
+    k: int, complex_parts: bool
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """`BlockPattern`'s operators' layout per edge, one column per upper-triangle entry (two,
+    its real and imaginary parts, with `complex_parts`): (entries per column; the `targets`
+    column of each entry, the place then the mirror; the offset of its row, the part; its
+    value)."""
+    _, _, off = triangle(k)
+    n_up = len(off)
     mirror = n_up + np.cumsum(off) - 1  # targets' column of each off-diagonal entry's mirror
-    layout, sign = [], []
+    counts: list[int] = []
+    layout: list[int] = []
+    rows: list[int] = []
+    values: list[float] = []
     for u in range(n_up):
-        layout += [u, int(mirror[u])] if off[u] else [u]
-        sign += [1.0, -1.0] if off[u] else [0.0]
-    return np.where(off, 2, 1), np.array(layout, dtype=np.int64), np.array(sign)
+        places = [u, int(mirror[u])] if off[u] else [u]
+        counts.append(len(places))  # the real part (or the real entry): place and mirror
+        layout += places
+        rows += [0] * len(places)
+        values += [1.0] * len(places)
+        if complex_parts:  # the imaginary part: place, mirror negated; none on the diagonal
+            imag = places if off[u] else []
+            counts.append(len(imag))
+            layout += imag
+            rows += [1] * len(imag)
+            values += [1.0, -1.0][: len(imag)]
+    return (np.array(counts, dtype=np.int64), np.array(layout, dtype=np.int64),
+            np.array(rows, dtype=np.int64), np.array(values))
 
 
 @cache
@@ -247,7 +263,7 @@ class BlockPattern:
         definite, and one triangle mirrored is exactly Hermitian.
         """
         B = np.asarray(blocks)
-        if self.operator is not None:
+        if len(self.targets) <= OPERATOR_MAX:
             return self.upper_matrix(np.take(B.reshape(len(B), -1), upper_flat(self.k), axis=1))
         return self._scatter(np.take(B.reshape(len(B), -1), mirrored(self.k)[1], axis=1))
 
@@ -257,12 +273,15 @@ class BlockPattern:
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
-        operator = self.operator
-        if operator is None:
+        if len(self.targets) > OPERATOR_MAX:
             return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
-        data = operator @ U.real.ravel()
         if np.iscomplexobj(U):
-            data = data + 1j * (self.antisymmetric_operator @ np.ascontiguousarray(U.imag).ravel())
+            # one real product on the interleaved (real, imaginary) parts, none copied
+            parts = np.ascontiguousarray(U, dtype=np.complex128).view(np.float64).ravel()
+            data = (self.complex_operator @ parts).view(np.complex128)
+        else:
+            assert self.operator is not None
+            data = self.operator @ np.asarray(U, dtype=np.float64).ravel()
         M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
         M.has_sorted_indices = True  # the pattern's rows are sorted: spares SciPy's check
         return M
@@ -270,37 +289,40 @@ class BlockPattern:
     @cached_property
     def operator(self) -> sp.csc_matrix | None:
         """S, sparse (nnz + 1, m k (2k + 1)): the map from the raveled upper triangles of the
-        edges' blocks to the matrix's data, which adds each entry at its place and each
-        off-diagonal one again at its mirror (the real part, or a real matrix); row nnz
-        collects the entries on the held node, dropped. A sparse product sums in C what
-        `np.bincount` would (half the time on city10000's complex system). Built in CSC form
-        straight from `targets` (one or two rows per column, no sort). None above
-        `OPERATOR_MAX` entries, where its memory (12 bytes an entry) is not worth it and
-        `targets` are scattered by `np.bincount` instead."""
-        k = self.k
-        both = self.targets.reshape(-1, 4 * k * k)
-        m = len(both)
-        if m * 4 * k * k > OPERATOR_MAX:
-            return None
-        per_column, layout, _ = _operator_layout(k)
-        indptr = np.zeros(m * len(per_column) + 1, dtype=np.int64)
-        np.cumsum(np.tile(per_column, m), out=indptr[1:])
-        index_type = np.int32 if self.nnz < np.iinfo(np.int32).max else np.int64
-        indices = np.take(both, layout, axis=1).astype(index_type).ravel()
-        return sp.csc_matrix((np.ones(len(indices)), indices, indptr.astype(index_type)),
-                             shape=(self.nnz + 1, m * len(per_column)))
+        edges' real blocks to the matrix's data, which adds each entry at its place and each
+        off-diagonal one again at its mirror; row nnz collects the entries on the held node,
+        dropped. A sparse product sums in C what `np.bincount` would (half the time on
+        city10000's systems). Built in CSC form straight from `targets` (one or two rows per
+        column, no sort). None above `OPERATOR_MAX` entries, where its memory (12 bytes an
+        entry) is not worth it and `targets` are scattered by `np.bincount` instead."""
+        return self._operator(complex_parts=False)
 
     @cached_property
-    def antisymmetric_operator(self) -> sp.csc_matrix:
-        """S_anti, `operator`'s structure with the imaginary part's signs: + at an
-        off-diagonal entry's place, - at its mirror, 0 on the diagonal (whose imaginary part,
-        rounding in a Hermitian product, is dropped). Built when a complex matrix is first
+    def complex_operator(self) -> sp.csc_matrix:
+        """`operator` for complex blocks on their interleaved (real, imaginary) parts (the
+        float64 view of the complex upper triangles), giving the interleaved parts of the
+        data: a real part goes to an entry's place and its mirror, an imaginary part to the
+        place and, negated, to the mirror (conjugation); a diagonal entry's imaginary part,
+        rounding in a Hermitian product, is dropped. Built when a complex matrix is first
         assembled."""
-        S = self.operator
-        assert S is not None
-        sign = _operator_layout(self.k)[2]
-        return sp.csc_matrix((np.tile(sign, S.shape[1] // len(_operator_layout(self.k)[0])),
-                              S.indices, S.indptr), shape=S.shape)
+        S = self._operator(complex_parts=True)
+        assert S is not None, "no operator above OPERATOR_MAX entries"
+        return S
+
+    def _operator(self, complex_parts: bool) -> sp.csc_matrix | None:
+        k = self.k
+        if len(self.targets) > OPERATOR_MAX:
+            return None
+        both = self.targets.reshape(-1, 4 * k * k)
+        m = len(both)
+        counts, layout, rows, values = _operator_layout(k, complex_parts)
+        indptr = np.zeros(m * len(counts) + 1, dtype=np.int64)
+        np.cumsum(np.tile(counts, m), out=indptr[1:])
+        parts = 2 if complex_parts else 1
+        index_type = np.int32 if parts * (self.nnz + 1) < np.iinfo(np.int32).max else np.int64
+        indices = (parts * np.take(both, layout, axis=1) + rows).astype(index_type).ravel()
+        shape = (parts * (self.nnz + 1), m * len(counts))
+        return sp.csc_matrix((np.tile(values, m), indices, indptr.astype(index_type)), shape)
 
     @cached_property
     def diagonal_at(self) -> SparseIndexArray:

@@ -29,6 +29,7 @@ Registered as `linear` (the paper preset), `linear-paper` and `linear-best`.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -435,7 +436,7 @@ def finish_linear(
     return Estimate(
         poses=poses,
         method=method,
-        config=to_dict(config),
+        config=dict(config_dict(config)),
         setup_s=setup_s,
         solve_s=sum(v for k, v in phases.items() if k != "build"),
         phases=phases,
@@ -445,6 +446,13 @@ def finish_linear(
         message=message,
         diagnostics=diagnostics,
     )
+
+
+@functools.lru_cache(maxsize=64)
+def config_dict(config: LinearConfig) -> dict:
+    """`to_dict(config)`, remembered (a config is frozen and its fields are scalars, so the
+    caller's shallow copy is a full one)."""
+    return to_dict(config)
 
 
 def to_graph_frame(

@@ -287,18 +287,18 @@ class BlockPattern:
         return M
 
     @cached_property
-    def operator(self) -> sp.csc_matrix | None:
+    def operator(self) -> sp.csr_matrix | None:
         """S, sparse (nnz + 1, m k (2k + 1)): the map from the raveled upper triangles of the
         edges' real blocks to the matrix's data, which adds each entry at its place and each
         off-diagonal one again at its mirror; row nnz collects the entries on the held node,
         dropped. A sparse product sums in C what `np.bincount` would (half the time on
-        city10000's systems). Built in CSC form straight from `targets` (one or two rows per
-        column, no sort). None above `OPERATOR_MAX` entries, where its memory (12 bytes an
-        entry) is not worth it and `targets` are scattered by `np.bincount` instead."""
+        city10000's systems). Built from `targets` in O(entries), no sort. None above
+        `OPERATOR_MAX` entries, where its memory (12 bytes an entry) is not worth it and
+        `targets` are scattered by `np.bincount` instead."""
         return self._operator(complex_parts=False)
 
     @cached_property
-    def complex_operator(self) -> sp.csc_matrix:
+    def complex_operator(self) -> sp.csr_matrix:
         """`operator` for complex blocks on their interleaved (real, imaginary) parts (the
         float64 view of the complex upper triangles), giving the interleaved parts of the
         data: a real part goes to an entry's place and its mirror, an imaginary part to the
@@ -309,7 +309,7 @@ class BlockPattern:
         assert S is not None, "no operator above OPERATOR_MAX entries"
         return S
 
-    def _operator(self, complex_parts: bool) -> sp.csc_matrix | None:
+    def _operator(self, complex_parts: bool) -> sp.csr_matrix | None:
         k = self.k
         if len(self.targets) > OPERATOR_MAX:
             return None
@@ -322,15 +322,18 @@ class BlockPattern:
         index_type = np.int32 if parts * (self.nnz + 1) < np.iinfo(np.int32).max else np.int64
         indices = (parts * np.take(both, layout, axis=1) + rows).astype(index_type).ravel()
         shape = (parts * (self.nnz + 1), m * len(counts))
-        return sp.csc_matrix((np.tile(values, m), indices, indptr.astype(index_type)), shape)
+        # written column by column (no sort), kept row by row: the product then gathers
+        # instead of scattering (on city10000's Gauss-Newton system 1.4 against 2.0 ms)
+        S = sp.csc_matrix((np.tile(values, m), indices, indptr.astype(index_type)), shape)
+        return sp.csr_matrix(S)
 
     @cached_property
-    def diagonal_at(self) -> SparseIndexArray:
+    def diagonal_at(self) -> IntArray:
         """(size,) the data position of each diagonal entry (every one is in the pattern)."""
         columns = np.repeat(np.arange(self.size), np.diff(self.indptr))
         at = np.flatnonzero(self.indices == columns)
         assert len(at) == self.size
-        return at.astype(np.int32) if len(self.indices) < np.iinfo(np.int32).max else at
+        return at
 
     def diagonal(self, M: sp.csc_matrix) -> FloatArray:
         """The real diagonal of a matrix assembled in this pattern (`upper_matrix`)."""
@@ -360,12 +363,10 @@ class BlockPattern:
         return out
 
     @cached_property
-    def kept(self) -> tuple[SparseIndexArray, SparseIndexArray]:
+    def kept(self) -> tuple[IntArray, IntArray]:
         """(the node-major positions of the unknowns not held, their reduced positions)."""
-        full_at = np.flatnonzero(self.index >= 0)
-        if len(self.index) < np.iinfo(np.int32).max:  # half the memory
-            return full_at.astype(np.int32), self.index[full_at].astype(np.int32)
-        return full_at, self.index[full_at]
+        full_at = np.flatnonzero(self.index >= 0)  # int64: NumPy converts other index types
+        return full_at, self.index[full_at]  # on every use (int32 takes 3x as long)
 
     def expand(self, reduced: NDArray) -> NDArray:
         """The full node-major vector of a reduced one, zeros at the fixed node."""

@@ -276,11 +276,14 @@ def best_preset() -> LinearConfig:
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
     experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; three
     runs of the final code on the 2-core machine, whose neighbours move ratios by 20 % between
-    runs): this preset 2.49-2.54 / 2.63-3.17 / 2.45-2.76x (experiments/bench_baseline.json:
-    2.54 / 2.75 / 2.72x); without the final position solve 2.1-2.4x; "linear" only
-    1.17-1.60x; two steps and the final solve 3.3-4.0x. Strictly, only
-    "linear" stays within 2x: a Gauss-Newton step (Jacobians, the 3n x 3n system, its
-    factorization, the cost) alone takes about as long as linear-paper's whole solve. We chose
+    runs): this preset 2.39-2.49 / 2.87-3.05 / 2.55-2.63x (experiments/bench_baseline.json:
+    2.49 / 2.87 / 2.62x; linear-paper itself became faster, 11.4 ms on manhattan against 14.3
+    before, so the multiples grew while linear-best's time fell, 39 to 33 ms there); without the
+    final position solve 1.9-2.5x; "linear" only 1.3-1.55x; two steps and the final solve
+    3.1-4.0x. Strictly, only "linear" stays within 2x: a Gauss-Newton step (Jacobians, the
+    3n x 3n system, its factorization, the cost) alone takes about as long as linear-paper's
+    whole solve, and CHOLMOD's numeric factorizations alone (the complex, two position and the
+    Gauss-Newton systems: 2.4 + 2.3 + 4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose
     the final position solve over the rule's "linear" and over the previous preset: it reaches
     the optimum on the three real files (f/f* 1.0000, the issue's target <= 1.01) with ATE
     against the optimum 10-250x below LAGO's, for one 2n x 2n position factorization more (an

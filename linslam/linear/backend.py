@@ -201,7 +201,7 @@ def solve_anchored(
     else:
         none = np.zeros(0, dtype=np.int64)
         pattern = block_pattern(none, none, n, 2, anchor, "natural")
-    A = sp.csr_matrix(system.matrix)
+    A = system.matrix if isinstance(system.matrix, sp.csr_matrix) else sp.csr_matrix(system.matrix)
     anchor_unit = np.array([axis_length, 1j * axis_length])
     v_anchor = np.zeros(size, dtype=np.complex128)
     v_anchor[fixed] = anchor_unit

@@ -224,11 +224,12 @@ def position_equations(graph: PoseGraph, theta: FloatArray) -> PositionEquations
     scale = 1.0 / np.sqrt(det)
     psi = np.arctan2(-b, a)
     M = scale[:, None, None] * rotation_matrices(psi - z[:, 2] - theta[graph.i])
-    # c = -(V^-1 Rz^T) t_z + shift, V^-1 Rz^T = scale R(psi - theta_z)
+    # c = -(V^-1 Rz^T) t_z + shift, V^-1 Rz^T = scale R(psi - theta_z), written into shift
     cv, sv = scale * np.cos(psi - z[:, 2]), scale * np.sin(psi - z[:, 2])
-    shift[:, 0] -= cv * z[:, 0] - sv * z[:, 1]
-    shift[:, 1] -= sv * z[:, 0] + cv * z[:, 1]
-    return PositionEquations(M, shift, I_tt, det)
+    c = shift
+    c[:, 0] -= cv * z[:, 0] - sv * z[:, 1]
+    c[:, 1] -= sv * z[:, 0] + cv * z[:, 1]
+    return PositionEquations(M, c, I_tt, det)
 
 
 def position_system(

@@ -93,10 +93,13 @@ _EDGE_KEYS: LRU[tuple[weakref.ref, weakref.ref, bytes]] = LRU()
 def edges_key(i: IntArray, j: IntArray, n: int) -> bytes:
     """A digest of the graph structure (n and the edge list).
 
-    Remembered for the same two array objects (a graph's `i` and `j`, which the back-ends
-    treat as immutable), so the several systems of one solve hash the edge list once."""
+    Remembered for the same two read-only array objects (a `PoseGraph`'s `i` and `j`), so the
+    several systems of one solve hash the edge list once; writable arrays, which could change
+    in place, are hashed every time."""
+    frozen = isinstance(i, np.ndarray) and isinstance(j, np.ndarray) and not (
+        i.flags.writeable or j.flags.writeable)
     memo_key = (id(i), id(j), n)
-    hit = _EDGE_KEYS.fetch(memo_key)
+    hit = _EDGE_KEYS.fetch(memo_key) if frozen else None
     if hit is not None and hit[0]() is i and hit[1]() is j:
         return hit[2]
     h = hashlib.blake2b(digest_size=16)
@@ -104,10 +107,8 @@ def edges_key(i: IntArray, j: IntArray, n: int) -> bytes:
     h.update(np.ascontiguousarray(i, dtype=np.int64).tobytes())
     h.update(np.ascontiguousarray(j, dtype=np.int64).tobytes())
     digest = h.digest()
-    try:
+    if frozen:
         _EDGE_KEYS.store(memo_key, (weakref.ref(i), weakref.ref(j), digest))
-    except TypeError:  # not weak-referenceable (a list): hashed every time
-        pass
     return digest
 
 

@@ -270,3 +270,8 @@ def test_edges_key_is_remembered_per_array_object_and_edges_are_read_only():
     assert structure.edges_key(g.i, g.j, g.n_poses + 1) != fresh
     with pytest.raises(ValueError):
         g.i[0] = 1  # the memo's premise: a graph's edge list cannot change in place
+    # writable arrays are not remembered: changed in place, they hash anew
+    i, j = g.i.copy(), g.j.copy()
+    before = structure.edges_key(i, j, g.n_poses)
+    j[0] = (j[0] + 1) % g.n_poses
+    assert structure.edges_key(i, j, g.n_poses) != before

@@ -51,11 +51,17 @@ class ScaleChoice:
     """How rho was chosen (and any fallback)."""
 
 
-def quartic_of_distances(alpha: ComplexArray, beta: ComplexArray, target: FloatArray) -> FloatArray:
-    """Coefficients [A..E] of sum_k (|alpha_k + rho beta_k|^2 - target_k)^2."""
+def quartic_of_distances(
+    alpha: ComplexArray | None, beta: ComplexArray, target: FloatArray | float
+) -> FloatArray:
+    """Coefficients [A..E] of sum_k (|alpha_k + rho beta_k|^2 - target_k)^2; alpha None is
+    zero (homogeneous equations), whose even quartic needs only A, C and E."""
     c2 = np.abs(beta) ** 2
+    t = np.broadcast_to(target, c2.shape)
+    if alpha is None:
+        return np.array([np.sum(c2 * c2), 0.0, -2.0 * np.sum(c2 * t), 0.0, np.sum(t * t)])
     c1 = 2.0 * (np.conj(alpha) * beta).real
-    c0 = np.abs(alpha) ** 2 - target
+    c0 = np.abs(alpha) ** 2 - t
     return np.array(
         [
             np.sum(c2 * c2),
@@ -76,47 +82,20 @@ def scale_polynomial(
 ) -> FloatArray:
     """The quartic J(rho) for v(rho) = virtual0 + rho * virtual1, as [A, B, C, D, E]
     (all zero for terms "none", which `choose_scale` answers with rho = 1)."""
+    if terms not in ("J1+J2", "J1", "J2", "none"):
+        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1, J2 or none")
     coeffs = np.zeros(5)
     b = node_positions(virtual1)
-    if not np.any(virtual0):  # homogeneous equations: J(rho) = sum (rho^2 |beta|^2 - t)^2
-        return homogeneous_polynomial(graph, virtual1, b, axis_length, terms)
-    a = node_positions(virtual0)
+    homogeneous = not np.any(virtual0)  # then J is even in rho
+    a = None if homogeneous else node_positions(virtual0)
     if terms in ("J1+J2", "J1"):
-        L2 = np.full(graph.n_poses, axis_length**2)
         for axis in (0, 1):  # p_i - p_ix, p_i - p_iy
-            coeffs += quartic_of_distances(a - virtual0[axis::2], b - virtual1[axis::2], L2)
+            alpha = None if a is None else a - virtual0[axis::2]
+            coeffs += quartic_of_distances(alpha, b - virtual1[axis::2], axis_length**2)
     if terms in ("J1+J2", "J2"):
         t2 = graph.measurement[:, 0] ** 2 + graph.measurement[:, 1] ** 2
         i, j = graph.i, graph.j
-        coeffs += quartic_of_distances(a[i] - a[j], b[i] - b[j], t2)
-    if terms not in ("J1+J2", "J1", "J2", "none"):
-        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1, J2 or none")
-    return coeffs
-
-
-def homogeneous_polynomial(
-    graph: PoseGraph,
-    virtual1: ComplexArray,
-    positions1: ComplexArray,
-    axis_length: float,
-    terms: ScaleTerms,
-) -> FloatArray:
-    """`scale_polynomial` for virtual0 = 0: each term (rho^2 |beta|^2 - t)^2 has only the
-    rho^4, rho^2 and constant coefficients (sum |beta|^4, -2 sum t |beta|^2, sum t^2)."""
-    coeffs = np.zeros(5)
-    squares: list[tuple[FloatArray, FloatArray | float]] = []
-    if terms in ("J1+J2", "J1"):
-        for axis in (0, 1):  # p_i - p_ix, p_i - p_iy
-            squares.append((np.abs(positions1 - virtual1[axis::2]) ** 2, axis_length**2))
-    if terms in ("J1+J2", "J2"):
-        t2 = graph.measurement[:, 0] ** 2 + graph.measurement[:, 1] ** 2
-        squares.append((np.abs(positions1[graph.i] - positions1[graph.j]) ** 2, t2))
-    if terms not in ("J1+J2", "J1", "J2", "none"):
-        raise ValueError(f"scale_terms {terms!r}: expected J1+J2, J1, J2 or none")
-    for c2, target in squares:
-        coeffs[0] += np.sum(c2 * c2)
-        coeffs[2] -= 2.0 * np.sum(c2 * target)
-        coeffs[4] += np.sum(np.broadcast_to(target, c2.shape) ** 2)
+        coeffs += quartic_of_distances(None if a is None else a[i] - a[j], b[i] - b[j], t2)
     return coeffs
 
 

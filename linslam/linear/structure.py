@@ -264,7 +264,7 @@ class BlockPattern:
         definite, and one triangle mirrored is exactly Hermitian.
         """
         B = np.asarray(blocks)
-        if len(self.targets) <= OPERATOR_MAX:
+        if self.assembled_by_operator:
             return self.upper_matrix(np.take(B.reshape(len(B), -1), upper_flat(self.k), axis=1))
         return self._scatter(np.take(B.reshape(len(B), -1), mirrored(self.k)[1], axis=1))
 
@@ -274,7 +274,7 @@ class BlockPattern:
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
-        if len(self.targets) > OPERATOR_MAX:
+        if not self.assembled_by_operator:
             return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
         if np.iscomplexobj(U):
             # one real product on the interleaved (real, imaginary) parts, none copied
@@ -286,6 +286,12 @@ class BlockPattern:
         M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
         M.has_sorted_indices = True  # the pattern's rows are sorted: spares SciPy's check
         return M
+
+    @property
+    def assembled_by_operator(self) -> bool:
+        """True when matrices are assembled by the cached sparse operators (at most
+        `OPERATOR_MAX` block entries), else by `np.bincount`."""
+        return len(self.targets) <= OPERATOR_MAX
 
     @cached_property
     def operator(self) -> sp.csr_matrix | None:
@@ -312,7 +318,7 @@ class BlockPattern:
 
     def _operator(self, complex_parts: bool) -> sp.csr_matrix | None:
         k = self.k
-        if len(self.targets) > OPERATOR_MAX:
+        if not self.assembled_by_operator:
             return None
         both = self.targets.reshape(-1, 4 * k * k)
         m = len(both)

@@ -48,7 +48,6 @@ from numpy.typing import NDArray
 from baselines.kalman import ExtendedKalmanFilter
 from linslam import se2
 from linslam.config import check_fields, to_dict
-from linslam.cost import graph_cost
 from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph, require_connected
@@ -334,7 +333,8 @@ def run_ekf(graph: PoseGraph, config: EkfConfig | None = None) -> EkfRun:
 
 
 def solve(graph: PoseGraph, config: EkfConfig) -> Estimate:
-    """The "ekf" back-end: `run_ekf`, scored with `linslam.cost.graph_cost`."""
+    """The "ekf" back-end: `run_ekf` (a filter evaluates no objective: the cost is None, and the
+    harness scores the poses with `linslam.cost.graph_cost`)."""
     run = run_ekf(graph, config)
     kinds = run.step_kinds
     return Estimate(
@@ -345,7 +345,7 @@ def solve(graph: PoseGraph, config: EkfConfig) -> Estimate:
         solve_s=run.filter_s,
         phases={"schedule": run.schedule_s, "allocate": run.allocate_s, "filter": run.filter_s},
         iterations=len(kinds),
-        cost=graph_cost(graph, run.poses),
+        cost=None,
         status="ok",
         message=(
             f"{int((kinds == STEP_AUGMENT).sum())} augmentations, "

@@ -19,7 +19,7 @@ import numpy as np
 
 from linslam import se2
 from linslam.config import to_dict
-from linslam.cost import edge_costs, graph_cost
+from linslam.cost import edge_costs
 from linslam.errors import SolverError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph
@@ -248,10 +248,9 @@ def direct_estimate(
 ) -> Estimate:
     """The `Estimate` of a direct (non-iterative) GTSAM method such as LAGO or FAST-Sync.
 
-    `diag` must hold `build_s` and `<phase>_s`; its cost is the Gaussian edge cost.
+    `diag` must hold `build_s` and `<phase>_s`. A direct method evaluates no objective, so the
+    cost is None: the harness scores the poses (`linslam.cost.graph_cost`) outside its timing.
     """
-    cost = graph_cost(graph, poses)
-    diag["edge_cost"] = cost
     return Estimate(
         poses=poses,
         method=method,
@@ -260,7 +259,7 @@ def direct_estimate(
         solve_s=diag[f"{phase}_s"],
         phases={"build": diag["build_s"], phase: diag[f"{phase}_s"]},
         iterations=0,
-        cost=cost,
+        cost=None,
         cost_history=(),
         status="ok",
         message=message,

@@ -18,6 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from datasets.generate import generate
 from datasets.registry import data_dir
+from linslam.cost import graph_cost
 from linslam.graph import PoseGraph
 from linslam.io import read_graph
 from linslam.io.atomic import atomic_write
@@ -75,8 +76,7 @@ def main() -> None:
             row: dict[str, Any] = {"L": L, "var": variance, "ref": refinement}
             for name, g in named:
                 est, opt = solve_linear(g, config_of(L, variance, refinement)), optima[name]
-                assert est.cost is not None
-                row[name] = {"f_ratio": est.cost / opt.f_star,
+                row[name] = {"f_ratio": graph_cost(g, est.poses) / opt.f_star,
                              "ate_opt": trajectory_error(est.poses, opt.poses).ate_rmse}
                 if g.truth is not None:
                     row[name]["ate_truth"] = trajectory_error(est.poses, g.truth).ate_rmse

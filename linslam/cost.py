@@ -17,7 +17,7 @@ from linslam.types import FloatArray
 
 def edge_residuals(graph: PoseGraph, poses: FloatArray) -> FloatArray:
     """Tangent-space residual of every edge, shape (m, 3)."""
-    return se2.edge_residual(poses[graph.i], poses[graph.j], graph.measurement)
+    return se2.edge_residual_at(poses, graph.i, graph.j, graph.measurement)
 
 
 def edge_costs(graph: PoseGraph, poses: FloatArray) -> FloatArray:

@@ -33,7 +33,11 @@ class Estimate:
     iterations: int = 0
     """Iterations of the optimiser (0 for a direct method, steps for the EKF)."""
     cost: float | None = None
-    """The back-end's own final objective (GTSAM: graph.error), when it has one."""
+    """The back-end's own final objective, when its solve computes one: GTSAM's optimisers'
+    graph.error, the linear back-end's Gauss-Newton refinement's edge cost. None for direct
+    methods (LAGO, FAST-Sync, the EKF, the linear back-end without Gauss-Newton), which never
+    evaluate it: the harness scores every estimate itself (`linslam.cost.graph_cost`), outside
+    the back-end's timing."""
     cost_history: tuple[float, ...] = ()
     """Objective after each iteration (the first entry is the initial objective)."""
     status: str = "ok"

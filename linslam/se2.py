@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from linslam.types import ComplexArray, FloatArray
+from linslam.types import ComplexArray, FloatArray, IntArray
 
 TWO_PI = 2.0 * np.pi
 
@@ -125,10 +125,28 @@ def position_complex(T: ArrayLike) -> ComplexArray:
     return p[..., 0] + 1j * p[..., 1]
 
 
+def unit_complex(theta: ArrayLike) -> ComplexArray:
+    """e^{i theta}, its parts written by cos and sin (two thirds of the time of np.exp on an
+    imaginary array)."""
+    t = np.asarray(theta, dtype=np.float64)
+    r = np.empty(t.shape, dtype=np.complex128)
+    np.cos(t, out=r.real)
+    np.sin(t, out=r.imag)
+    return r
+
+
 def rotation_complex(T: ArrayLike) -> ComplexArray:
     """Orientations as unit complex numbers e^{i theta}."""
-    p = np.asarray(T, dtype=np.float64)
-    return np.exp(1j * p[..., 2])
+    return unit_complex(np.asarray(T, dtype=np.float64)[..., 2])
+
+
+def from_heading(position: ArrayLike, theta: ArrayLike) -> FloatArray:
+    """Poses from complex positions and headings (wrapped to [-pi, pi))."""
+    z = np.asarray(position, dtype=np.complex128)
+    out = np.empty(z.shape + (3,), dtype=np.float64)
+    out[..., 0], out[..., 1] = z.real, z.imag
+    out[..., 2] = wrap_angle(theta)
+    return out
 
 
 def from_complex(position: ArrayLike, rotation: ArrayLike) -> FloatArray:
@@ -229,16 +247,31 @@ def between_jacobians(T_w_i: ArrayLike, T_w_j: ArrayLike) -> tuple[FloatArray, F
     return H_i, H_j
 
 
-def _residual_parts(
-    T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray
-) -> tuple[FloatArray, ...]:
-    """The shared first half of `edge_residual` and `residual_jacobians`: (tx, ty) T_ij's
-    translation, theta_ij, w the wrapped residual angle, (a, b, det) of `sinc_terms(w)` and
-    (vx, vy) Log's V(w)^-1 t."""
+def _relative(T_w_i: FloatArray, T_w_j: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(tx, ty, theta_ij): T_ij = T_w_i^-1 T_w_j's translation and unwrapped angle, per edge."""
     ci, si = np.cos(T_w_i[:, 2]), np.sin(T_w_i[:, 2])
     dx, dy = T_w_j[:, 0] - T_w_i[:, 0], T_w_j[:, 1] - T_w_i[:, 1]
-    tx, ty = ci * dx + si * dy, -si * dx + ci * dy  # T_ij's translation
-    theta_ij = T_w_j[:, 2] - T_w_i[:, 2]
+    return ci * dx + si * dy, -si * dx + ci * dy, T_w_j[:, 2] - T_w_i[:, 2]
+
+
+def _relative_at(
+    poses: FloatArray, i: IntArray, j: IntArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """`_relative(poses[i], poses[j])` from the node poses: the headings' cos and sin once per
+    node and gathers of contiguous columns (half the time of gathering (m, 3) rows)."""
+    x, y, theta = poses[:, 0], poses[:, 1], poses[:, 2]
+    c, s = np.cos(theta), np.sin(theta)
+    ci, si = c[i], s[i]
+    dx, dy = x[j] - x[i], y[j] - y[i]
+    return ci * dx + si * dy, -si * dx + ci * dy, theta[j] - theta[i]
+
+
+def _residual_parts(
+    tx: FloatArray, ty: FloatArray, theta_ij: FloatArray, z: FloatArray
+) -> tuple[FloatArray, ...]:
+    """The shared first half of `edge_residual` and `residual_jacobians` from T_ij's
+    translation (tx, ty) and angle theta_ij: (w the wrapped residual angle, (a, b, det) of
+    `sinc_terms(w)` and (vx, vy) Log's V(w)^-1 t)."""
     cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
     ux, uy = tx - z[:, 0], ty - z[:, 1]
     ex, ey = cz * ux + sz * uy, -sz * ux + cz * uy  # translation of z^-1 T_ij
@@ -246,14 +279,20 @@ def _residual_parts(
     a, b = sinc_terms(w)
     det = a * a + b * b
     vx, vy = (a * ex + b * ey) / det, (-b * ex + a * ey) / det  # Log's V^-1 t
-    return tx, ty, theta_ij, w, a, b, det, vx, vy
+    return w, a, b, det, vx, vy
 
 
 def edge_residual(T_w_i: FloatArray, T_w_j: FloatArray, z: FloatArray) -> FloatArray:
     """e = Log(z^-1 T_i^-1 T_j), shape (m, 3): `log(between(z, between(T_i, T_j)))` written
     out per component (one pass, no intermediate poses; tests keep the composition as the
     reference)."""
-    *_, w, _a, _b, _det, vx, vy = _residual_parts(T_w_i, T_w_j, z)
+    w, _a, _b, _det, vx, vy = _residual_parts(*_relative(T_w_i, T_w_j), z)
+    return np.stack([vx, vy, w], axis=-1)
+
+
+def edge_residual_at(poses: FloatArray, i: IntArray, j: IntArray, z: FloatArray) -> FloatArray:
+    """`edge_residual(poses[i], poses[j], z)` from the node poses (n, 3) and the edges' ends."""
+    w, _a, _b, _det, vx, vy = _residual_parts(*_relative_at(poses, i, j), z)
     return np.stack([vx, vy, w], axis=-1)
 
 
@@ -269,7 +308,22 @@ def residual_jacobians(
     tests keep as the reference, costs several times more): with Jr^-1(e) = [[B, u], [0, 1]]
     and Ad(T_ij^-1) = [[R_ij^T, w], [0, 1]], J_i = -[[B R_ij^T, B w + u], [0, 1]].
     """
-    tx, ty, theta_ij, w, a, b, det, vx, vy = _residual_parts(T_w_i, T_w_j, z)
+    return _jacobians(*_relative(T_w_i, T_w_j), z)
+
+
+def residual_jacobians_at(
+    poses: FloatArray, i: IntArray, j: IntArray, z: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """`residual_jacobians(poses[i], poses[j], z)` from the node poses (n, 3) and the edges'
+    ends."""
+    return _jacobians(*_relative_at(poses, i, j), z)
+
+
+def _jacobians(
+    tx: FloatArray, ty: FloatArray, theta_ij: FloatArray, z: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """`residual_jacobians` from T_ij's translation and angle."""
+    w, a, b, det, vx, vy = _residual_parts(tx, ty, theta_ij, z)
     e = np.stack([vx, vy, w], axis=-1)
     # Jr(e)'s last column (c, d as in right_jacobian), then Jr^-1 = [[B, -B col], [0, 1]]
     small = np.abs(w) < 1e-4

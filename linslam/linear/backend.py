@@ -30,6 +30,7 @@ Registered as `linear` (the paper preset), `linear-paper` and `linear-best`.
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,7 +40,6 @@ import scipy.sparse as sp
 
 from linslam import se2
 from linslam.config import to_dict
-from linslam.cost import graph_cost
 from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
@@ -392,7 +392,8 @@ def finish_linear(
     if gps is not None:
         message += "; " + gps.summary()
     refined = refine_estimate(graph, config, theta, positions, anchor, fixed_anchor, rows)
-    # refined.cost: GTSAM's objective at the final poses, when a step computed it
+    # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
+    # None: evaluating it is the harness's scoring, not part of the method or its time)
     poses, cost, iterations = refined.poses, refined.cost, refined.iterations
     diagnostics.update(refined.diagnostics)
     if refined.message:
@@ -413,6 +414,7 @@ def finish_linear(
             diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
     poses = to_graph_frame(graph, poses, graph.anchor if config.anchor is None else anchor)
     r = sol.residual(system, rho)
+    r2 = r.real**2 + r.imag**2
     diagnostics.update(
         preset=preset_name(config),
         anchor=anchor,
@@ -425,8 +427,8 @@ def finish_linear(
         n_degenerate=int(np.count_nonzero(system.degenerate)),
         n_degenerate_x=int(np.count_nonzero(system.degenerate == COINCIDES_X)),
         n_degenerate_y=int(np.count_nonzero(system.degenerate == COINCIDES_Y)),
-        residual_norm=float(np.sqrt(np.sum(system.weight * np.abs(r) ** 2))),
-        residual_rms=float(np.sqrt(np.mean(np.abs(r) ** 2))) if len(r) else 0.0,
+        residual_norm=float(np.sqrt(np.dot(system.weight, r2))),
+        residual_rms=float(np.sqrt(np.mean(r2))) if len(r) else 0.0,
         virtual_x=virtual_x,
         virtual_y=virtual_y,
         virtual0=sol.virtual0,
@@ -441,7 +443,7 @@ def finish_linear(
         solve_s=sum(v for k, v in phases.items() if k != "build"),
         phases=phases,
         iterations=iterations,
-        cost=graph_cost(graph, poses) if cost is None else cost,  # a rigid motion keeps it
+        cost=cost,  # a rigid motion keeps it
         status="ok",
         message=message,
         diagnostics=diagnostics,
@@ -458,10 +460,17 @@ def config_dict(config: LinearConfig) -> dict:
 def to_graph_frame(
     graph: PoseGraph, poses: FloatArray, anchor: int
 ) -> FloatArray:
-    """Move `poses` rigidly so the anchor sits at the file's pose for it (else the identity)."""
+    """Move `poses` rigidly so the anchor sits at the file's pose for it (else the identity):
+    G = T_target T_anchor^-1 applied to every pose, written out (a rotation by the heading
+    difference about the anchor, then the shift onto the target)."""
     target = graph.initial[anchor] if graph.initial is not None else np.zeros(3)
-    G = se2.compose(target, se2.inverse(poses[anchor]))
-    out = se2.compose(G, poses)
+    turn = float(target[2] - poses[anchor, 2])
+    c, s = math.cos(turn), math.sin(turn)
+    dx, dy = poses[:, 0] - poses[anchor, 0], poses[:, 1] - poses[anchor, 1]
+    out = np.empty_like(poses, dtype=np.float64)
+    out[:, 0] = target[0] + (c * dx - s * dy)
+    out[:, 1] = target[1] + (s * dx + c * dy)
+    out[:, 2] = se2.wrap_angle(poses[:, 2] + turn)
     out[anchor] = target
     return out
 

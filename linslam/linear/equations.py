@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from linslam import se2
 from linslam.errors import SolverInputError
 from linslam.graph import PoseGraph
 from linslam.linear.config import EdgeVariance, EquationForm
@@ -84,7 +85,7 @@ def local_virtual_points(
 ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
     """(z_j, z_jx, z_jy): node j and its virtual points in frame i, each of shape (m,)."""
     t = measurement[:, 0] + 1j * measurement[:, 1]
-    r = np.exp(1j * measurement[:, 2])
+    r = se2.unit_complex(measurement[:, 2])
     return t, t + axis_length * r, t + 1j * axis_length * r
 
 

@@ -297,7 +297,7 @@ def gauss_newton_system(
     ordering: Ordering = "auto",
 ) -> EdgeSystem:
     """The factored Gauss-Newton system at `poses` (3 unknowns per node, anchor held)."""
-    e, Ai, Aj = se2.residual_jacobians(poses[graph.i], poses[graph.j], graph.measurement)
+    e, Ai, Aj = se2.residual_jacobians_at(poses, graph.i, graph.j, graph.measurement)
     return factor_edge_system(
         graph.i, graph.j, graph.n_poses, Ai, Aj, graph.information, e, anchor, solver,
         ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),

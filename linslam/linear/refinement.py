@@ -70,12 +70,12 @@ def refine_estimate(
 ) -> Refined:
     """Run `config`'s refinement from the rotations `theta` and the virtual positions."""
     if config.position_refinement == "none":
-        return Refined(se2.from_complex(positions, np.exp(1j * theta)), None, 0, "")
+        return Refined(se2.from_heading(positions, theta), None, 0, "")
     positions, position_factor = position_system(
         graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows,
         ordering=config.ordering,
     )
-    poses = se2.from_complex(positions, np.exp(1j * theta))
+    poses = se2.from_heading(positions, theta)
     if config.position_refinement != "gauss-newton":
         return Refined(poses, None, 0, "")
 
@@ -111,7 +111,7 @@ def refine_estimate(
             graph, poses[:, 2], fixed_anchor, complex(poses[anchor, 0], poses[anchor, 1]),
             config.solver, extra=rows, ordering=config.ordering,
         )
-        candidate = se2.from_complex(final, np.exp(1j * poses[:, 2]))
+        candidate = se2.from_heading(final, poses[:, 2])
         final_cost = objective(graph, candidate, rows)
         kept = final_cost < after
         diagnostics.update(final_position_cost=final_cost, final_position_kept=kept)

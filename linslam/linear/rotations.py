@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from linslam import se2
 from linslam.graph import PoseGraph
 from linslam.types import ComplexArray, FloatArray, IntArray
 
@@ -34,7 +35,7 @@ def correspondences(
     n = graph.n_poses
     i, j = graph.i, graph.j
     t = graph.measurement[:, 0] + 1j * graph.measurement[:, 1]
-    r = np.exp(1j * graph.measurement[:, 2])
+    r = se2.unit_complex(graph.measurement[:, 2])
     nodes = np.arange(n)
     node = np.concatenate([i, j, nodes, nodes])
     P = np.concatenate(
@@ -89,7 +90,7 @@ def rotations_svd(
     t = z[:, 0] + 1j * z[:, 1]
     d = positions[j] - positions[i]
     at_i = d * np.conj(t)  # P = p_j - p_i, Q = t
-    at_j = d * (np.exp(1j * z[:, 2]) * np.conj(t))  # P = p_i - p_j, Q = -conj(r) t
+    at_j = at_i * se2.unit_complex(z[:, 2])  # P = p_i - p_j, Q = -conj(r) t
     s = axis_length * ((virtual_x - positions) - 1j * (virtual_y - positions))
     s = s + (np.bincount(i, at_i.real, n) + np.bincount(j, at_j.real, n)) + 1j * (
         np.bincount(i, at_i.imag, n) + np.bincount(j, at_j.imag, n))

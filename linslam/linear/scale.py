@@ -17,6 +17,8 @@ p_i is defined by p_iy - p_i = i (p_ix - p_i), both J1 terms of a node are equal
 
 from __future__ import annotations
 
+import cmath
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,12 +58,17 @@ def quartic_of_distances(
 ) -> FloatArray:
     """Coefficients [A..E] of sum_k (|alpha_k + rho beta_k|^2 - target_k)^2; alpha None is
     zero (homogeneous equations), whose even quartic needs only A, C and E."""
-    c2 = np.abs(beta) ** 2
-    t = np.broadcast_to(target, c2.shape)
+    c2 = beta.real**2 + beta.imag**2
     if alpha is None:
-        return np.array([np.sum(c2 * c2), 0.0, -2.0 * np.sum(c2 * t), 0.0, np.sum(t * t)])
+        if np.ndim(target) == 0:
+            common = float(target)  # one target (the axis length): its sums in closed form
+            return np.array([np.dot(c2, c2), 0.0, -2.0 * common * np.sum(c2), 0.0,
+                             common * common * len(c2)])
+        each = np.asarray(target)
+        return np.array([np.dot(c2, c2), 0.0, -2.0 * np.dot(c2, each), 0.0, np.dot(each, each)])
+    t = np.broadcast_to(target, c2.shape)
     c1 = 2.0 * (np.conj(alpha) * beta).real
-    c0 = np.abs(alpha) ** 2 - t
+    c0 = alpha.real**2 + alpha.imag**2 - t
     return np.array(
         [
             np.sum(c2 * c2),
@@ -100,39 +107,45 @@ def scale_polynomial(
 
 
 def choose_scale(coefficients: FloatArray) -> ScaleChoice:
-    """Solve dJ/drho = 0 and pick the minimising real root (Procedure 7)."""
+    """Solve dJ/drho = 0 and pick the minimising real root (Procedure 7).
+
+    At most three roots: they are evaluated one by one in Python floats (Horner), which for
+    three values is several times faster than NumPy's calls on three-element arrays."""
     J = np.asarray(coefficients, dtype=np.float64)
     if not np.all(np.isfinite(J)):
         raise SolverError(
             f"linear failed: the scale polynomial J(rho) is not finite ({J.tolist()}): an "
             "overflow in the distances (coordinates near the largest double)"
         )
-    dJ = np.polyder(J)
-    d2J = np.polyder(dJ)
-    nonzero = np.flatnonzero(dJ != 0)
-    if J[0] != 0 and J[1] == 0 and J[3] == 0:
+    A, B, C, D, E = J.tolist()
+    roots: list[complex]
+    if A != 0 and B == 0 and D == 0:
         # even quartic (homogeneous equations): dJ/drho = 2 rho (2 A rho^2 + C), roots 0 and
         # +-sqrt(-C / 2A) in closed form (what np.roots finds, without its eigenvalue solve)
-        half = np.sqrt(complex(-J[2] / (2.0 * J[0])))
-        roots = np.array([half, -half, 0j]) if J[2] != 0 else np.zeros(3, dtype=np.complex128)
+        half = cmath.sqrt(-C / (2.0 * A))
+        roots = [half, -half, 0j] if C != 0 else [0j, 0j, 0j]
     else:
-        roots = np.roots(dJ[nonzero[0] :]) if len(nonzero) else np.zeros(0)
-    roots = np.asarray(roots, dtype=np.complex128)
-    is_real = np.abs(roots.imag) <= REAL_ROOT_TOL * np.maximum(1.0, np.abs(roots))
-    x = roots.real
-    J_at = np.where(is_real, np.polyval(J, x), np.nan)
-    d2_at = np.where(is_real, np.polyval(d2J, x), np.nan)
-    minima = is_real & (d2_at > 0)
-    positive = minima & (x > 0)
-    if positive.any():
-        pick = np.flatnonzero(positive)[np.argmin(J_at[positive])]
-        rho, message = float(x[pick]), "minimum of J with rho > 0"
-    elif minima.any():
-        pick = np.flatnonzero(minima)[np.argmin(J_at[minima])]
-        rho = float(x[pick])
+        dJ = np.array([4.0 * A, 3.0 * B, 2.0 * C, D])
+        nonzero = np.flatnonzero(dJ != 0)
+        roots = [complex(r) for r in np.roots(dJ[nonzero[0]:])] if len(nonzero) else []
+    is_real = [abs(r.imag) <= REAL_ROOT_TOL * max(1.0, abs(r)) for r in roots]
+    J_at, d2_at = [], []
+    for r, real in zip(roots, is_real, strict=True):
+        x = r.real
+        J_at.append((((A * x + B) * x + C) * x + D) * x + E if real else math.nan)
+        d2_at.append((12.0 * A * x + 6.0 * B) * x + 2.0 * C if real else math.nan)
+    minima = [k for k, real in enumerate(is_real) if real and d2_at[k] > 0]
+    positive = [k for k in minima if roots[k].real > 0]
+    if positive:
+        rho, message = roots[min(positive, key=J_at.__getitem__)].real, "minimum of J with rho > 0"
+    elif minima:
+        rho = roots[min(minima, key=J_at.__getitem__)].real
         message = "no minimum of J at rho > 0; took the lowest minimum"
     elif not np.any(J):
         rho, message = 1.0, "rho fixed at 1 (no scale terms)"
     else:
         rho, message = 1.0, "J(rho) has no minimum (degenerate polynomial); kept rho = 1"
-    return ScaleChoice(rho, J, roots, is_real, J_at, d2_at, message)
+    return ScaleChoice(
+        float(rho), J, np.array(roots, dtype=np.complex128), np.array(is_real, dtype=bool),
+        np.array(J_at), np.array(d2_at), message,
+    )

@@ -115,7 +115,7 @@ def pcg_delta(
     fixed = -1 if anchor is None else anchor
     backend = resolve_solver(solver)
     order = ordering if backend == "cholmod" else "natural"
-    e, Ai, Aj = se2.residual_jacobians(poses[graph.i], poses[graph.j], graph.measurement)
+    e, Ai, Aj = se2.residual_jacobians_at(poses, graph.i, graph.j, graph.measurement)
     pattern = block_pattern(graph.i, graph.j, n, 3, fixed, order)
     blocks = edge_normal_blocks(Ai, Aj, graph.information)
     H = pattern.matrix(blocks)

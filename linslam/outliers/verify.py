@@ -128,7 +128,7 @@ def verify_unsupported(
     require_connected(graph, 'outlier removal (outlier_unsupported="verify")')
     sub = graph.with_edges(kept)
     poses = verified_estimate(sub)
-    e, A_i, A_j = se2.residual_jacobians(poses[sub.i], poses[sub.j], sub.measurement)
+    e, A_i, A_j = se2.residual_jacobians_at(poses, sub.i, sub.j, sub.measurement)
     system = factor_edge_system(
         sub.i, sub.j, sub.n_poses, A_i, A_j, sub.information, e, sub.anchor,
         what="outlier verification: the verified graph's Gauss-Newton system",

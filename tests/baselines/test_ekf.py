@@ -405,7 +405,7 @@ def test_registered_method_returns_a_complete_estimate() -> None:
     assert est.iterations == len(d["step_times"]) == len(d["step_sizes"]) == g.n_edges
     assert np.all(np.diff(d["step_sizes"]) >= 0) and d["step_sizes"][-1] == 3 * g.n_poses
     assert np.all(d["step_times"] > 0)
-    assert est.cost == pytest.approx(graph_cost(g, est.poses), rel=1e-12)
+    assert est.cost is None  # a filter evaluates no objective: the harness scores its poses
     assert est.solve_s > 0 and est.setup_s > 0
     assert d["pose_covariances"].shape == (g.n_poses, 3, 3)
     assert np.all(np.abs(est.poses[:, 2]) <= np.pi)
@@ -428,5 +428,5 @@ def test_intel(shared_data: Path) -> None:
     g = read_graph(shared_data / "intel.g2o")
     est = solve(g, EkfConfig())
     assert est.iterations == g.n_edges
-    assert est.cost is not None and 22.502 * (1 - 1e-3) <= est.cost <= 22.502 * 1.05
+    assert 22.502 * (1 - 1e-3) <= graph_cost(g, est.poses) <= 22.502 * 1.05
     assert est.diagnostics["step_sizes"][-1] == 3 * g.n_poses

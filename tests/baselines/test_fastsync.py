@@ -13,6 +13,7 @@ from baselines.fastsync import (
     solve_fastsync,
 )
 from linslam import se2
+from linslam.cost import graph_cost
 from linslam.errors import SolverError
 from linslam.graph import PoseGraph
 from tests.baselines.test_gtsam_graph import (
@@ -69,7 +70,7 @@ def test_noise_free_graph_is_recovered_exactly(scale, ordering):
     est = solve_fastsync(graph, FastSyncConfig(translation_scale=scale, ordering=ordering))
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-8
     assert est.poses[0] == pytest.approx(np.zeros(3), abs=1e-9)  # aligned to the anchor prior
-    assert est.cost < 1e-10 and est.status == "ok"
+    assert graph_cost(graph, est.poses) < 1e-10 and est.status == "ok" and est.cost is None
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.3, 4.0])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import baselines.gtsam_backends  # noqa: F401  (registers the methods)
-from linslam.cost import edge_residuals
+from linslam.cost import edge_residuals, graph_cost
 from linslam.errors import SolverError
 from linslam.graph import PoseGraph
 from linslam.methods import available_methods, get_method, solve
@@ -94,7 +94,7 @@ def test_noise_free_graph_gives_the_truth_for_every_method(name):
     assert est.method == name
     assert est.status in ("converged", "ok"), est.message
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
-    assert est.diagnostics["edge_cost"] < 1e-8
+    assert graph_cost(graph, est.poses) < 1e-8
     assert est.config == dataclasses.asdict(get_method(name).default_config())
 
 
@@ -108,7 +108,7 @@ def test_two_parallel_edges_analytic_optimum(name):
     graph = PoseGraph(2, [0, 0], [1, 1], z, np.stack([w * np.eye(3)] * 2))
     est = solve(graph, name, _overrides(name))
     np.testing.assert_allclose(est.poses[1], [1.3, 1.6, theta], atol=1e-7)
-    assert est.diagnostics["edge_cost"] == pytest.approx(w * 1.0 / 4, rel=1e-7)
+    assert graph_cost(graph, est.poses) == pytest.approx(w * 1.0 / 4, rel=1e-7)
 
 
 def test_least_squares_methods_agree_on_a_noisy_graph():
@@ -129,7 +129,8 @@ def test_initialisers_start_lm_close_to_its_optimum():
     opt = solve(graph, "gtsam-lm", TIGHT).diagnostics["edge_cost"]
     for name in ("lago", "fastsync"):
         est = solve(graph, name)
-        assert opt <= est.cost < 10 * opt, name
+        assert est.cost is None  # a direct method: the harness scores it
+        assert opt <= graph_cost(graph, est.poses) < 10 * opt, name
 
 
 def test_lago_lm_charges_lago_to_the_solve_time():

@@ -16,6 +16,7 @@ from baselines.lago import (
     missing_odometry,
     solve_lago,
 )
+from linslam.cost import graph_cost
 from linslam.errors import SolverError
 from linslam.spanning import spanning_tree_guess
 from tests.baselines.test_gtsam_graph import (
@@ -48,7 +49,8 @@ def test_noise_free_graph_is_recovered_exactly():
     assert est.diagnostics["lago_tree"] == "odometry"
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
     assert est.poses[0] == pytest.approx(np.zeros(3), abs=1e-9)
-    assert est.cost < 1e-8 and est.status == "ok" and est.iterations == 0
+    assert graph_cost(graph, est.poses) < 1e-8 and est.status == "ok" and est.iterations == 0
+    assert est.cost is None  # a direct method evaluates no objective: the harness scores it
 
 
 def test_a_tree_is_solved_exactly_even_with_noise():

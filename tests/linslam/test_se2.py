@@ -110,6 +110,18 @@ def test_complex_round_trip():
     assert close(back, T)
 
 
+@settings(max_examples=50, deadline=None)
+@given(arrays(np.float64, (12,), elements=st.floats(-50, 50, allow_nan=False)))
+def test_unit_complex_is_the_exponential_and_from_heading_wraps(theta):
+    r = se2.unit_complex(theta)
+    np.testing.assert_allclose(r, np.exp(1j * theta), rtol=0, atol=1e-15)
+    position = np.linspace(-3, 3, 12) + 1j * np.linspace(2, -1, 12)
+    T = se2.from_heading(position, theta)
+    assert np.array_equal(T[:, 0], position.real) and np.array_equal(T[:, 1], position.imag)
+    assert np.all((-np.pi <= T[:, 2]) & (T[:, 2] < np.pi))
+    assert close(T, se2.from_complex(position, np.exp(1j * theta)))
+
+
 def test_log_exp_match_gtsam_on_a_grid():
     rng = np.random.default_rng(7)
     w = np.linspace(-3.1, 3.1, 63)
@@ -245,3 +257,17 @@ def test_edge_residual_is_log_of_the_measured_between(A, B, Z):
     got = se2.edge_residual(A, B, Z)
     assert close(got, ref)
     assert np.all(got[:, 2] >= -np.pi) and np.all(got[:, 2] < np.pi)
+
+
+@settings(deadline=None)
+@given(pose_batches(9), pose_batches(15), st.integers(0, 2**32 - 1))
+def test_the_node_level_residual_and_jacobians_are_the_row_level_ones(poses, Z, seed):
+    """`edge_residual_at` / `residual_jacobians_at` (trig once per node, column gathers) give
+    what the row-level functions give on the gathered poses, repeated ends included."""
+    rng = np.random.default_rng(seed)
+    i, j = rng.integers(0, 9, 15), rng.integers(0, 9, 15)
+    np.testing.assert_allclose(se2.edge_residual_at(poses, i, j, Z),
+                               se2.edge_residual(poses[i], poses[j], Z), rtol=1e-12, atol=1e-12)
+    for got, ref in zip(se2.residual_jacobians_at(poses, i, j, Z),
+                        se2.residual_jacobians(poses[i], poses[j], Z), strict=True):
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)

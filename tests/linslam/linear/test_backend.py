@@ -11,7 +11,7 @@ import scipy.sparse as sp
 from linslam import se2
 from linslam.errors import SolverError
 from linslam.graph import PoseGraph
-from linslam.linear.backend import solve_anchored, solve_linear
+from linslam.linear.backend import solve_anchored, solve_linear, to_graph_frame
 from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
 from linslam.linear.equations import build_edge_equations, substitute_nodes
 from linslam.linear.equations import stack as stack_systems
@@ -180,6 +180,23 @@ def test_central_anchor_fixes_the_gauge_but_keeps_the_graphs_frame():
     assert np.abs(center.poses - first.poses).max() > 1e-6
     for est in (first, center):
         assert trajectory_error(est.poses, g.truth).ate_rmse < 0.5
+
+
+@pytest.mark.parametrize("anchor", [0, 7])
+def test_the_move_to_the_graphs_frame_is_the_rigid_motion_onto_the_anchors_pose(anchor):
+    rng = np.random.default_rng(12)
+    g = tree_with_chords(20, 10, rng, noise_rng=rng)
+    g = dataclasses.replace(g, initial=np.column_stack(
+        [rng.normal(size=(20, 2)) * 5, rng.uniform(-np.pi, np.pi, 20)]))
+    poses = np.column_stack([rng.normal(size=(20, 2)) * 5, rng.uniform(-np.pi, np.pi, 20)])
+    moved = to_graph_frame(g, poses, anchor)
+    G = se2.compose(g.initial[anchor], se2.inverse(poses[anchor]))
+    expected = se2.compose(G, poses)
+    d = moved - expected
+    d[:, 2] = se2.wrap_angle(d[:, 2])
+    assert np.abs(d).max() < 1e-12
+    assert np.array_equal(moved[anchor], g.initial[anchor])
+    assert np.all((-np.pi <= moved[:, 2]) & (moved[:, 2] < np.pi))
 
 
 def test_a_disconnected_graph_is_refused():

@@ -135,3 +135,18 @@ def test_a_non_finite_polynomial_is_refused_by_name():
 
     with pytest.raises(SolverError, match="J\\(rho\\) is not finite"):
         choose_scale(np.array([1.0, 0.0, -np.inf, 0.0, np.inf]))
+
+
+@pytest.mark.parametrize("scalar", [True, False])
+def test_the_homogeneous_quartic_is_the_general_one_with_alpha_zero(scalar):
+    """alpha None (a closed form for a common target) against alpha = 0 in the general sums,
+    and both against sum_k (rho^2 |beta_k|^2 - t_k)^2 at a few rho."""
+    rng = np.random.default_rng(8)
+    beta = rng.normal(size=40) + 1j * rng.normal(size=40)
+    target = 2.5 if scalar else rng.uniform(0.5, 3.0, size=40)
+    even = quartic_of_distances(None, beta, target)
+    general = quartic_of_distances(np.zeros(40, dtype=complex), beta, target)
+    np.testing.assert_allclose(even, general, rtol=1e-13, atol=1e-12)
+    for rho in (0.3, 1.0, 1.7):
+        direct = np.sum((rho**2 * np.abs(beta) ** 2 - target) ** 2)
+        assert np.polyval(even, rho) == pytest.approx(direct, rel=1e-12)

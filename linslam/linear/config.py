@@ -274,15 +274,17 @@ def best_preset() -> LinearConfig:
       with every refinement (1.49-1.64 after Gauss-Newton steps, 0.2 m).
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
-    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; three
-    runs of the final code on the 2-core machine, whose neighbours move ratios by 20 % between
-    runs): this preset 2.39-2.49 / 2.87-3.05 / 2.55-2.63x (experiments/bench_baseline.json:
-    2.49 / 2.87 / 2.62x; linear-paper itself became faster, 11.4 ms on manhattan against 14.3
-    before, so the multiples grew while linear-best's time fell, 39 to 33 ms there); without the
-    final position solve 1.9-2.5x; "linear" only 1.3-1.55x; two steps and the final solve
-    3.1-4.0x. Strictly, only "linear" stays within 2x: a Gauss-Newton step (Jacobians, the
-    3n x 3n system, its factorization, the cost) alone takes about as long as linear-paper's
-    whole solve, and CHOLMOD's numeric factorizations alone (the complex, two position and the
+    experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; runs
+    of the final code on the 2-core machine, whose neighbours move ratios by 20 % between
+    runs): this preset 2.25-2.93 / 3.10-3.39 / 1.92-2.75x (experiments/bench_baseline.json:
+    2.93 / 3.18 / 2.75x; linear-paper itself became faster again, 10-11 ms on manhattan
+    against 11.4 before and 14.3 before that, once the direct methods stopped evaluating the
+    cost inside their timing, so the multiples grew while linear-best's time fell, 39 to 31-33
+    ms there); without the final position solve 1.7-2.7x; "linear" only 1.06-1.7x; two steps
+    and the final solve 2.8-4.3x. Strictly, only "linear" stays within 2x on all three files
+    (this preset did once on city10000, 1.92x): a Gauss-Newton step (Jacobians, the 3n x 3n
+    system, its factorization, the cost) alone takes about as long as linear-paper's whole
+    solve, and CHOLMOD's numeric factorizations alone (the complex, two position and the
     Gauss-Newton systems: 2.4 + 2.3 + 4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose
     the final position solve over the rule's "linear" and over the previous preset: it reaches
     the optimum on the three real files (f/f* 1.0000, the issue's target <= 1.01) with ATE

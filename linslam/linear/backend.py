@@ -232,7 +232,8 @@ def solve_anchored(
     v1 = (full if homogeneous else full[:, 0]).copy()
     v1[fixed] = anchor_unit
     v0 = full[:, 1].copy() if not homogeneous else np.zeros(size, dtype=np.complex128)
-    if not (np.all(np.isfinite(v1)) and np.all(np.isfinite(v0))):
+    if not (np.isfinite(v1.view(np.float64)).all()
+            and (homogeneous or np.isfinite(v0.view(np.float64)).all())):
         raise SolverError("linear: the virtual-point solve produced non-finite values")
     residual1 = -(left if homogeneous else left[:, 0])
     residual0 = -system.rhs if homogeneous else -left[:, 1]
@@ -428,7 +429,7 @@ def finish_linear(
         n_degenerate_x=int(np.count_nonzero(system.degenerate == COINCIDES_X)),
         n_degenerate_y=int(np.count_nonzero(system.degenerate == COINCIDES_Y)),
         residual_norm=float(np.sqrt(np.dot(system.weight, r2))),
-        residual_rms=float(np.sqrt(np.mean(r2))) if len(r) else 0.0,
+        residual_rms=float(np.sqrt(r2.sum() / len(r2))) if len(r2) else 0.0,
         virtual_x=virtual_x,
         virtual_y=virtual_y,
         virtual0=sol.virtual0,

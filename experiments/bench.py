@@ -12,8 +12,9 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
   fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the
-  Gauss-Newton step, without the final position solve, with a second step, or with the step
-  by preconditioned conjugate gradients (`--variants`, the time-budget neighbours).
+  Gauss-Newton step, with it as a pose step followed by the final position solve (the
+  previous preset) or alone, with a second step, or with the step by preconditioned
+  conjugate gradients (`--variants`, the time-budget neighbours).
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
@@ -290,7 +291,8 @@ def bench_graph(
 #: linear-best's neighbours under the time budget (`--variants`)
 VARIANTS = (
     ("linear-best@linear", {"position_refinement": "linear"}),
-    ("linear-best@gn1", {"final_position_solve": "false"}),
+    ("linear-best@pose", {"gauss_newton_update": "pose"}),
+    ("linear-best@gn1", {"gauss_newton_update": "pose", "final_position_solve": "false"}),
     ("linear-best@gn2", {"gauss_newton_steps": "2"}),
     ("linear-best@pcg", {"gauss_newton_solver": "pcg"}),
 )
@@ -339,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="also linear-best with each CHOLMOD ordering")
     parser.add_argument("--scipy", action="store_true", help="also linear-best with SciPy")
     parser.add_argument("--variants", action="store_true",
-                        help="also linear-best without / with a second Gauss-Newton step")
+                        help="also linear-best's time-budget neighbours (module docstring)")
     parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS child runs")
     parser.add_argument("--out", help="write the result JSON here")
     parser.add_argument("--compare", metavar="BASELINE", help="exit 1 when a ratio regressed")

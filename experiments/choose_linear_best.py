@@ -44,16 +44,19 @@ def geomean(x: list[float]) -> float:
 #: refinement labels: "linear"; gnK: K exact Gauss-Newton steps; pcgK: K truncated steps of
 #: `gauss_newton_cg_iterations` (10) CG iterations with the block preconditioner; reuseK: one
 #: exact step, then K - 1 steps of CG preconditioned by its factor (`linslam.linear.truncated`);
-#: "@C" sets the CG iterations (reuse2@5); "+pos" adds the final position solve
+#: "@C" sets the CG iterations (reuse2@5); "+pos" adds the final position solve after pose
+#: steps; a trailing "r" makes them rotation steps (`gauss_newton_update = "rotation"`, the
+#: positions solved at each step's headings)
 REFINEMENTS = ("linear", "gn1", "gn2", "pcg1", "pcg2", "reuse2@5", "gn1+pos", "gn2+pos",
-               "pcg1+pos", "pcg2+pos")
+               "pcg1+pos", "pcg2+pos", "gn1r", "gn2r", "pcg1r", "pcg2r")
 
 SOLVERS = {"gn": "direct", "pcg": "pcg", "reuse": "reuse"}
 
 
 def config_of(L: float, variance: str, refinement: str) -> LinearConfig:
     steps, final, _ = refinement.partition("+pos")
-    label, _, cg = steps.partition("@")
+    rotation = steps.endswith("r") and refinement != "linear"
+    label, _, cg = steps.removesuffix("r").partition("@") if rotation else steps.partition("@")
     kind = label.rstrip("0123456789")
     return LinearConfig(
         axis_length=L, equation_form="division_free", edge_variance=variance,  # type: ignore[arg-type]
@@ -62,6 +65,7 @@ def config_of(L: float, variance: str, refinement: str) -> LinearConfig:
         gauss_newton_solver=SOLVERS.get(kind, "direct"),  # type: ignore[arg-type]
         gauss_newton_cg_iterations=int(cg) if cg else 10,
         final_position_solve=bool(final),
+        gauss_newton_update="rotation" if rotation else "pose",
     )
 
 

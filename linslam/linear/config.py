@@ -22,6 +22,7 @@ RotationMethod = Literal["svd", "direct"]
 PositionRefinement = Literal["none", "linear", "gauss-newton"]
 AnchorChoice = Literal["graph", "center"]
 GaussNewtonSolver = Literal["direct", "pcg", "reuse"]
+GaussNewtonUpdate = Literal["pose", "rotation"]
 SolverName = Literal["auto", "cholmod", "scipy"]
 OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
@@ -90,10 +91,23 @@ class LinearConfig(OutlierKnobs):
     1.0000."""
 
     final_position_solve: bool = False
-    """With position_refinement "gauss-newton": after the steps, solve the positions once more
-    given the final rotations (the "linear" solve; beyond the paper). With the rotations held it
-    is exact, so it never raises the objective; one Gauss-Newton step leaves f/f* = 1.027 on
-    manhattan.g2o, and this solve after it 1.0000."""
+    """With position_refinement "gauss-newton" and gauss_newton_update "pose": after the steps,
+    solve the positions once more given the final rotations (the "linear" solve; beyond the
+    paper). With the rotations held it is exact, so it never raises the objective; one
+    Gauss-Newton step leaves f/f* = 1.027 on manhattan.g2o, and this solve after it 1.0000.
+    With gauss_newton_update "rotation" every step already ends with it (nothing is
+    repeated)."""
+
+    gauss_newton_update: GaussNewtonUpdate = "pose"
+    """What a Gauss-Newton step changes (beyond the paper). "pose": the SE(2) step applied to
+    every pose, T <- T Exp(alpha xi), alpha halved until the objective falls. "rotation": only
+    the step's heading increments are taken, theta <- theta + alpha omega, and the positions are
+    solved exactly at the new headings (the "linear" solve), alpha halved on the headings
+    until the objective falls. The step's position part is first order in the heading errors,
+    which along a long drifting chain move positions by metres: on a 30,000-pose Manhattan-like
+    graph the full pose step raises the objective from 1.1e5 to 6.1e7 (taken at alpha 1/8:
+    9.3e4), its headings with exact positions lower it to 2.6e4. Where the pose step is taken
+    whole, one "rotation" step equals one "pose" step plus `final_position_solve`."""
 
     gauss_newton_solver: GaussNewtonSolver = "direct"
     """How each Gauss-Newton step's 3n x 3n normal equations are solved (beyond the paper).
@@ -223,7 +237,8 @@ class LinearConfig(OutlierKnobs):
             raise ValueError(f"gps_eps_thres must be >= 0, got {self.gps_eps_thres!r}")
         for name, options in (("gps_mode", GpsMode), ("gps_weighting", GpsWeighting),
                               ("gps_projection", GpsProjection),
-                              ("gauss_newton_solver", GaussNewtonSolver)):
+                              ("gauss_newton_solver", GaussNewtonSolver),
+                              ("gauss_newton_update", GaussNewtonUpdate)):
             if getattr(self, name) not in get_args(options):
                 raise ValueError(f"{name} must be one of {', '.join(get_args(options))}, "
                                  f"got {getattr(self, name)!r}")
@@ -245,8 +260,9 @@ def best_preset() -> LinearConfig:
     per-edge noise spread 1 and 4) plus intel, manhattan and city10000. Grid: axis_length
     (30, 100, 300, 1000) x edge_variance ("paper", "propagated") x refinement (the position
     solve alone; one or two exact Gauss-Newton steps; truncated conjugate-gradient steps, with
-    the block preconditioner or reusing the first step's factor; each Gauss-Newton variant with
-    or without the final position solve), division-free equations, J1 + J2, SVD rotations; the
+    the block preconditioner or reusing the first step's factor; each Gauss-Newton variant as
+    pose steps with or without the final position solve, or as rotation steps,
+    `gauss_newton_update`), division-free equations, J1 + J2, SVD rotations; the
     earlier sweep (experiments/results/sweep_linear.csv.gz) had already ruled out L <= 10 and
     the paper form with refinement. Record: `python -m experiments.choose_linear_best`
     (experiments/results/choose_linear_best.json).
@@ -254,16 +270,21 @@ def best_preset() -> LinearConfig:
     Figures (f/f* on intel / manhattan / city10000; generated: geometric mean and worst f/f*,
     geometric mean and worst of ATE / ATE(optimum) against the truth; ATE against the optimum
     on the real files, LAGO's being 0.017 / 0.246 / 0.0047 m):
-    - this preset, L = 300, "propagated", one Gauss-Newton step, then the final position solve:
-      1.0000 / 1.0000 / 1.0000; generated 1.017, worst 1.144, ATE 1.000 (worst 1.073);
-      0.00025 / 0.0010 / 0.00044 m.
-    - without the final position solve (the previous preset): 1.0005 / 1.027 / 1.0027;
+    - this preset, L = 300, "propagated", one Gauss-Newton rotation step (its headings, the
+      positions solved exactly at them): 1.0000 / 1.0000 / 1.0000; generated 1.00004, worst
+      1.0002, ATE 1.009 (worst 1.073); 0.00025 / 0.0010 / 0.00044 m.
+    - the same step as a pose step, then the final position solve (the previous preset): the
+      same on the three files, where the pose step is taken whole (and the two are then the
+      same computation), but generated 1.017, worst 1.144 (manhattan seed 1, spread 4: the
+      pose step halved twice), ATE 1.000 (worst 1.073).
+    - a pose step without the final position solve (the preset before): 1.0005 / 1.027 / 1.0027;
       generated 1.069, worst 1.162, ATE 1.001 (worst 1.080); 0.0008 / 0.0045 / 0.0029 m.
     - "linear" only: 1.051 / 1.065 / 1.193; generated 1.143, worst 1.433, ATE 1.081 (worst
       2.16); 0.053 / 0.21 / 0.20 m (since the position solve is exact, manhattan's 1.164
       became 1.065).
     - two Gauss-Newton steps and the final solve: 1.0000 on all three; generated 1.004, worst
-      1.036, ATE 0.996; 1.3e-5 / 4.1e-5 / 1.5e-5 m.
+      1.036, ATE 0.996; 1.3e-5 / 4.1e-5 / 1.5e-5 m. Two rotation steps: generated 1.00000,
+      worst 1.00000, ATE 1.000; 2.9e-6 / 7.5e-6 / 3.0e-6 m.
     - truncated steps (`gauss_newton_solver = "pcg"`, 10 CG iterations), one step and the
       final solve: 1.0012 / 1.0013 / 1.0015; generated 1.005, worst 1.017, but ATE 1.056
       (worst 2.06) and 0.035 / 0.16 / 0.034 m: CG leaves the long-wavelength error that costs
@@ -275,24 +296,24 @@ def best_preset() -> LinearConfig:
 
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
     experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; runs
-    of the final code on the 2-core machine, whose neighbours move ratios by 20 % between
-    runs): this preset 2.25-2.93 / 3.10-3.39 / 1.92-2.75x (experiments/bench_baseline.json:
-    2.93 / 3.18 / 2.75x; linear-paper itself became faster again, 10-11 ms on manhattan
-    against 11.4 before and 14.3 before that, once the direct methods stopped evaluating the
-    cost inside their timing, so the multiples grew while linear-best's time fell, 39 to 31-33
-    ms there); without the final position solve 1.7-2.7x; "linear" only 1.06-1.7x; two steps
-    and the final solve 2.8-4.3x. Strictly, only "linear" stays within 2x on all three files
-    (this preset did once on city10000, 1.92x): a Gauss-Newton step (Jacobians, the 3n x 3n
-    system, its factorization, the cost) alone takes about as long as linear-paper's whole
-    solve, and CHOLMOD's numeric factorizations alone (the complex, two position and the
-    Gauss-Newton systems: 2.4 + 2.3 + 4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose
-    the final position solve over the rule's "linear" and over the previous preset: it reaches
-    the optimum on the three real files (f/f* 1.0000, the issue's target <= 1.01) with ATE
-    against the optimum 10-250x below LAGO's, for one 2n x 2n position factorization more (an
-    n x n Laplacian one when the translation information is isotropic, as in city10000 and
-    the generated families); the budget is the rule's, the deviation is reported. Set
-    `gauss_newton_steps=2` for generated graphs too, or `position_refinement=linear` to keep
-    the budget strictly.
+    on the 2-core machine, whose neighbours move ratios by 20 % between runs): this preset
+    2.56 / 3.19 / 2.67x (experiments/bench_baseline.json), the pose step with the final
+    position solve 2.25-2.93 / 3.10-3.39 / 1.92-2.80x over five runs (linear-paper itself
+    became faster again, 10-11 ms on manhattan against 11.4 before and 14.3 before that, once
+    the direct methods stopped evaluating the cost inside their timing, so the multiples grew
+    while linear-best's time fell, 39 to 31-33 ms there); a pose step alone 1.7-2.8x; "linear"
+    only 1.06-1.7x; two steps 2.8-4.8x. Strictly, only "linear" stays within 2x on all three
+    files: a Gauss-Newton step (Jacobians, the 3n x 3n system, its factorization, the cost)
+    alone takes about as long as linear-paper's whole solve, and CHOLMOD's numeric
+    factorizations alone (the complex, two position and the Gauss-Newton systems: 2.4 + 2.3 +
+    4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose one rotation step over the
+    rule's "linear": it reaches the optimum on the three real files (f/f* 1.0000, the issue's
+    target <= 1.01) with ATE against the optimum 10-250x below LAGO's, and on every generated
+    graph (worst 1.0002), for one Gauss-Newton factorization and one 2n x 2n position
+    factorization more (an n x n Laplacian one when the translation information is
+    isotropic, as in city10000 and the generated families); the budget is the rule's, the
+    deviation is reported. Set `gauss_newton_steps=2` for the optimum to 1e-5 m, or
+    `position_refinement=linear` to keep the budget strictly.
 
     The earlier preset (L = 30, the paper's scalar variance) was metres off on manhattan.g2o
     (1.14 m against 0.005 m with L >= 100 and propagated variances); the `knobs` experiment
@@ -305,6 +326,7 @@ def best_preset() -> LinearConfig:
         edge_variance="propagated",
         position_refinement="gauss-newton",
         gauss_newton_steps=1,
+        gauss_newton_update="rotation",
         final_position_solve=True,
     )
 

@@ -310,6 +310,42 @@ def objective(graph: PoseGraph, poses: FloatArray, extra: PositionRows | None = 
     return c if extra is None else c + extra.cost(poses[:, 0] + 1j * poses[:, 1])
 
 
+def rotation_step(
+    graph: PoseGraph,
+    poses: FloatArray,
+    anchor: int | None,
+    solver: Solver = "auto",
+    halvings: int = 10,
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
+    cost_before: float | None = None,
+    delta_at: Callable[[FloatArray], FloatArray] | None = None,
+    anchor_position: complex | None = None,
+) -> tuple[FloatArray, float, float, float]:
+    """One Gauss-Newton step for the headings, the positions solved exactly at them
+    (`position_system`): theta + alpha omega for the step's heading part omega, alpha halved
+    until the objective decreases; (new poses, cost before, cost after, step length), as
+    `gauss_newton_step`. `anchor_position` is the held position (default: the anchor's in
+    `poses`; with `anchor` None, the linearisation point)."""
+    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering) if (
+        delta_at is None) else delta_at(poses)
+    before = objective(graph, poses, extra) if cost_before is None else cost_before
+    if anchor_position is None:
+        held = 0 if anchor is None else anchor
+        anchor_position = complex(poses[held, 0], poses[held, 1])
+    alpha = 1.0
+    for _ in range(halvings + 1):
+        theta = poses[:, 2] + alpha * delta[:, 2]
+        positions, _ = position_system(graph, theta, anchor, anchor_position, solver, extra,
+                                       ordering)
+        new = se2.from_heading(positions, theta)
+        after = objective(graph, new, extra)
+        if after < before:
+            return new, before, after, alpha
+        alpha *= 0.5
+    return poses, before, before, 0.0
+
+
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,

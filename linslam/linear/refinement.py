@@ -6,8 +6,10 @@ minimiser of GTSAM's objective over the positions with the rotations held. "gaus
 then `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each solved by a
 factorization ("direct"), by preconditioned conjugate gradients ("pcg") or, after a factored
 first step, by conjugate gradients preconditioned with that factor ("reuse";
-`linslam.linear.truncated`); then, with `final_position_solve`, the positions once more given
-the final rotations. Holding the rotations, the position solve is exact, so that last solve
+`linslam.linear.truncated`), and applied to the poses ("pose") or to the headings alone with
+the positions solved exactly at them ("rotation", `refine.rotation_step`); then, with
+`final_position_solve` after "pose" steps, the positions once more given the final
+rotations. Holding the rotations, the position solve is exact, so that last solve
 never raises the objective (it is kept only when it lowers it, which guards against rounding).
 """
 
@@ -28,6 +30,7 @@ from linslam.linear.refine import (
     gauss_newton_system,
     objective,
     position_system,
+    rotation_step,
 )
 from linslam.linear.truncated import (
     PcgStep,
@@ -84,11 +87,19 @@ def refine_estimate(
     alphas: list[float] = []
     before: float | None = None
     after: float | None = None
+    rotation = config.gauss_newton_update == "rotation"
     for _ in range(config.gauss_newton_steps):
-        poses, cost_in, after, alpha = gauss_newton_step(
-            graph, poses, fixed_anchor, config.solver, extra=rows,
-            ordering=config.ordering, cost_before=after, delta_at=delta_at,
-        )
+        if rotation:
+            poses, cost_in, after, alpha = rotation_step(
+                graph, poses, fixed_anchor, config.solver, extra=rows,
+                ordering=config.ordering, cost_before=after, delta_at=delta_at,
+                anchor_position=complex(poses[anchor, 0], poses[anchor, 1]),
+            )
+        else:
+            poses, cost_in, after, alpha = gauss_newton_step(
+                graph, poses, fixed_anchor, config.solver, extra=rows,
+                ordering=config.ordering, cost_before=after, delta_at=delta_at,
+            )
         before = cost_in if before is None else before
         alphas.append(alpha)
         if alpha == 0:  # no step lowered the cost: the next would start from the same point
@@ -106,7 +117,9 @@ def refine_estimate(
     steps = ", ".join(f"x{a:g}" for a in alphas)
     message = f"Gauss-Newton steps {steps}" if alphas[0] > 0 else "Gauss-Newton step rejected"
     message += f" (cost {before:.6g} -> {after:.6g})"
-    if config.final_position_solve:
+    if rotation and alphas[0] > 0:
+        message += "; positions solved at the step's headings"
+    elif config.final_position_solve:
         final, _ = position_system(
             graph, poses[:, 2], fixed_anchor, complex(poses[anchor, 0], poses[anchor, 1]),
             config.solver, extra=rows, ordering=config.ordering,

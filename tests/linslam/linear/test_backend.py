@@ -75,6 +75,7 @@ def test_noise_free_graphs_are_recovered_exactly(kind, L, form):
         {"rotation": "direct"},
         {"position_refinement": "linear"},
         {"position_refinement": "gauss-newton"},
+        {"position_refinement": "gauss-newton", "gauss_newton_update": "rotation"},
         {"solver": "scipy"},
         {"anchor_choice": "center"},
     ],

@@ -31,7 +31,8 @@ def rough_start(seed: int, n: int = 40, chords: int = 40, rotation_noise: float 
 @pytest.mark.parametrize("seed", range(4))
 def test_the_final_position_solve_never_raises_the_cost(seed):
     g, theta, positions = rough_start(seed)
-    base = dataclasses.replace(best_preset(), final_position_solve=False)
+    base = dataclasses.replace(best_preset(), final_position_solve=False,
+                               gauss_newton_update="pose")
     one = refine_estimate(g, base, theta, positions, 0, 0, None)
     final = refine_estimate(g, dataclasses.replace(base, final_position_solve=True), theta,
                             positions, 0, 0, None)
@@ -61,7 +62,7 @@ def test_none_and_linear_take_no_gauss_newton_step():
 def test_the_final_position_solve_with_absolute_gps_rows():
     rng = np.random.default_rng(12)
     g = with_gps(tree_with_chords(30, 20, rng, noise_rng=rng), 30.0, 120.0, every=4)
-    cfg = dataclasses.replace(best_preset(), gps_mode="absolute")
+    cfg = dataclasses.replace(best_preset(), gps_mode="absolute", gauss_newton_update="pose")
     rows = gps_equations(g, cfg).rows
     assert rows is not None
     theta = g.truth[:, 2] + rng.normal(0.0, 0.1, g.n_poses)
@@ -82,4 +83,37 @@ def test_best_preset_recovers_noise_free_graphs_exactly():
     g = tree_with_chords(40, 40, rng, information=correlated_information(rng, 79))
     est = solve_linear(g, best_preset())
     assert est.cost is not None and est.cost < 1e-16
-    assert "final_position_kept" in est.diagnostics
+    assert est.diagnostics["gn_step"] == 1.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_rotation_step_is_the_exact_position_solve_at_the_steps_headings(seed):
+    """gauss_newton_update "rotation": the headings move by the Gauss-Newton step's omega, the
+    positions are the exact solve at them, and the cost never rises; where the pose step is
+    taken whole, the result is that step followed by the final position solve."""
+    g, theta, positions = rough_start(seed)
+    pose = dataclasses.replace(best_preset(), gauss_newton_update="pose")
+    rot = refine_estimate(g, best_preset(), theta, positions, 0, 0, None)
+    ref = refine_estimate(g, pose, theta, positions, 0, 0, None)
+    assert rot.cost is not None and rot.cost == pytest.approx(graph_cost(g, rot.poses), rel=1e-12)
+    assert rot.cost <= rot.diagnostics["gn_cost_before"]
+    p = refine_positions_linear(g, rot.poses[:, 2], 0, complex(*rot.poses[0, :2]))
+    np.testing.assert_allclose(rot.poses[:, 0] + 1j * rot.poses[:, 1], p, atol=1e-9)
+    assert ref.diagnostics["gn_step"] == rot.diagnostics["gn_step"] == 1.0
+    d = rot.poses - ref.poses
+    d[:, 2] = se2.wrap_angle(d[:, 2])
+    assert np.abs(d).max() < 1e-9
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_rotation_step_survives_heading_errors_that_break_the_pose_step(seed):
+    """300 poses, few chords, headings 0.4 rad off: the pose step's position part (first order
+    in the heading errors) overshoots, it is halved and ends far above the truth's cost (an
+    upper bound on the optimum); the heading step with exact positions goes below it."""
+    g, theta, positions = rough_start(seed, n=300, chords=30, rotation_noise=0.4)
+    pose = dataclasses.replace(best_preset(), gauss_newton_update="pose")
+    rot = refine_estimate(g, best_preset(), theta, positions, 0, 0, None)
+    ref = refine_estimate(g, pose, theta, positions, 0, 0, None)
+    assert ref.diagnostics["gn_step"] < 1.0 and rot.diagnostics["gn_step"] == 1.0
+    assert rot.cost is not None and ref.cost is not None
+    assert rot.cost < graph_cost(g, g.truth) < ref.cost

@@ -138,3 +138,5 @@ def test_pcg_knobs_are_checked():
         dataclasses.replace(best_preset(), gauss_newton_cg_iterations=0)
     with pytest.raises(ValueError, match="gauss_newton_solver"):
         dataclasses.replace(best_preset(), gauss_newton_solver="qr")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="gauss_newton_update"):
+        dataclasses.replace(best_preset(), gauss_newton_update="both")  # type: ignore[arg-type]

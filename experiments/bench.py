@@ -18,7 +18,10 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
-the others; the figures are medians. BLAS is pinned to one thread (threadpoolctl) while timing,
+the others; the figures are medians, and each ratio is the median of its per-round ratios (the
+two sides timed back to back in the same round, so that a slow spell of the shared machine
+weighs on both; the ratio of the two medians can be read off the `total_s` keys). BLAS is
+pinned to one thread (threadpoolctl) while timing,
 and the garbage collector is run before and held off during each timed call, as `timeit` does.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
 (`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
@@ -145,11 +148,12 @@ def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
 def time_contenders(
     graph: PoseGraph, contenders: list[Contender], repeats: int,
     reference: dict[str, Callable[[], object]] | None = None,
-) -> tuple[dict[str, dict[str, Any]], dict[str, float]]:
+) -> tuple[dict[str, dict[str, Any]], dict[str, float], list[float]]:
     """Warm-up, then `repeats` round-robin rounds over the contenders and the `reference`'s
     parts (timed the same way, in the same rounds, so that neither runs with caches the other
-    has not): the contenders' runs (total, setup and solve seconds per round) and the
-    reference's medians (`<part>_s`, and `total_s` the median of the per-round sums)."""
+    has not): the contenders' runs (total, setup and solve seconds per round), the
+    reference's medians (`<part>_s`, and `total_s` the median of the per-round sums) and its
+    per-round sums (empty without a "factor" part)."""
     prepared = []
     for c in contenders:
         method = get_method(c.method)
@@ -175,10 +179,16 @@ def time_contenders(
             r["solve"].append(est.solve_s)
             r["estimate"] = est
     medians = {f"{name}_s": statistics.median(ts) for name, ts in part_times.items()}
+    rounds: list[float] = []
     if part_times and "factor" in part_times:
-        medians["total_s"] = statistics.median(
-            [sum(ts) for ts in zip(*part_times.values(), strict=True)])
-    return runs, medians
+        rounds = [sum(ts) for ts in zip(*part_times.values(), strict=True)]
+        medians["total_s"] = statistics.median(rounds)
+    return runs, medians, rounds
+
+
+def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
+    """The median over rounds of numerator[r] / denominator[r] (times from the same rounds)."""
+    return statistics.median(a / b for a, b in zip(numerator, denominator, strict=True))
 
 
 def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
@@ -249,7 +259,8 @@ def bench_graph(
     }
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
-    runs, ref = time_contenders(graph, contenders, repeats, physical_reference(graph))
+    runs, ref, ref_rounds = time_contenders(graph, contenders, repeats,
+                                            physical_reference(graph))
     for k, v in ref.items():
         out[f"{g}.reference.{k}"] = Metric(v, "s", "lower")
     for c in contenders:
@@ -272,19 +283,19 @@ def bench_graph(
             peak, before = peak_rss_mb(name, data, c)
             out[f"{k}.peak_rss_mb"] = Metric(peak, "MB", "lower")
             out[f"{k}.solve_rss_mb"] = Metric(max(peak - before, 0.0), "MB", "lower")
-    total = {c.label: out[f"{metric_key(name, c.label)}.total_s"].value for c in contenders}
-    labels = set(total)
+    rounds = {c.label: runs[c.label]["total"] for c in contenders}
+    labels = set(rounds)
     for fast in ("linear-best", "linear-paper"):
         for slow in ("gtsam-lm", "lago", "fastsync"):
             if {fast, slow} <= labels:
                 out[metric_key(name, "ratio", f"{slow}_over_{fast}")] = Metric(
-                    total[slow] / total[fast], "ratio", "higher")
+                    paired_ratio(rounds[slow], rounds[fast]), "ratio", "higher")
     if "linear-paper" in labels and "linear-best" in labels:
         out[metric_key(name, "ratio", "linear-best_over_linear-paper")] = Metric(
-            total["linear-best"] / total["linear-paper"], "ratio", "lower")
-    if "linear-paper" in labels and "total_s" in ref:
+            paired_ratio(rounds["linear-best"], rounds["linear-paper"]), "ratio", "lower")
+    if "linear-paper" in labels and ref_rounds:
         out[metric_key(name, "ratio", "linear-paper_over_reference")] = Metric(
-            total["linear-paper"] / ref["total_s"], "ratio", "lower")
+            paired_ratio(rounds["linear-paper"], ref_rounds), "ratio", "lower")
     return out, source
 
 

@@ -103,8 +103,11 @@ def test_the_reference_is_timed_in_the_contenders_rounds(monkeypatch):
     monkeypatch.setattr(bench, "timed", fake_timed)
     parts = {"build": lambda: "b", "factor": lambda: "f"}
     contenders = [bench.Contender("linear-paper", "linear-paper", {})]
-    runs, ref = bench.time_contenders(graph, contenders, 3, parts)
+    runs, ref, rounds = bench.time_contenders(graph, contenders, 3, parts)
     assert len(order) == 9  # three rounds of (build, factor, contender), interleaved
     assert ref["build_s"] == 2.0 and ref["factor_s"] == 5.0
     assert ref["total_s"] == 8.0  # the median of the per-round sums 3, 8, 11, not 2 + 5
+    assert rounds == [3.0, 8.0, 11.0]
     assert runs["linear-paper"]["total"] == [10.0, 20.0, 30.0]
+    # ratios pair the rounds: 10/3, 20/8, 30/11 have the median 2.727..., not 20/8 = 2.5
+    assert bench.paired_ratio(runs["linear-paper"]["total"], rounds) == pytest.approx(30 / 11)

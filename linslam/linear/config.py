@@ -297,8 +297,9 @@ def best_preset() -> LinearConfig:
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
     experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; runs
     on the 2-core machine, whose neighbours move ratios by 20 % between runs): this preset
-    2.56 / 3.19 / 2.67x (experiments/bench_baseline.json), the pose step with the final
-    position solve 2.25-2.93 / 3.10-3.39 / 1.92-2.80x over five runs (linear-paper itself
+    2.54-2.72 / 2.99-3.30 / 2.51-2.71x over eight runs (experiments/bench_baseline.json:
+    2.72 / 3.27 / 2.71x), the pose step with the final position solve 2.25-2.97 / 3.10-3.45 /
+    1.92-2.80x (linear-paper itself
     became faster again, 10-11 ms on manhattan against 11.4 before and 14.3 before that, once
     the direct methods stopped evaluating the cost inside their timing, so the multiples grew
     while linear-best's time fell, 39 to 31-33 ms there); a pose step alone 1.7-2.8x; "linear"

@@ -28,7 +28,8 @@ import json
 import multiprocessing
 import os
 import sys
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -172,8 +173,15 @@ def _pool(todo: list[Trial], jobs: int, section: str, cache: str | None) -> Iter
     context = multiprocessing.get_context("spawn")  # no forked BLAS/GTSAM thread state
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
     finished = False
+    abandoning = threading.Event()
+    previous_hook = threading.excepthook
     try:
         futures = [pool.submit(execute_trial, t, section, cache) for t in todo]
+        manager = getattr(pool, "_executor_manager_thread", None)
+        threading.excepthook = quiet_manager_hook(
+            manager, lambda: abandoning.is_set() or bool(getattr(pool, "_broken", False)),
+            previous_hook,
+        )
         for fut in as_completed(futures):
             yield fut.result()
         finished = True
@@ -181,7 +189,27 @@ def _pool(todo: list[Trial], jobs: int, section: str, cache: str | None) -> Iter
         if finished:
             pool.shutdown(wait=True)
         else:
+            abandoning.set()
             _abandon(pool)
+        threading.excepthook = previous_hook
+
+
+def quiet_manager_hook(
+    manager: threading.Thread | None, broken: Callable[[], bool],
+    previous: Callable[[threading.ExceptHookArgs], object],
+) -> Callable[[threading.ExceptHookArgs], None]:
+    """A `threading.excepthook` that drops the exceptions of the pool's manager thread once the
+    pool is broken (a worker died) or being abandoned, and passes every other to `previous`.
+    CPython 3.11's manager thread can raise while it cleans up after a killed worker and a
+    `shutdown(wait=False)` (python/cpython#132969, #94440); the death is already reported,
+    in one line, and the missing trials run again, so its traceback would only be noise."""
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if manager is not None and args.thread is manager and broken():
+            return
+        previous(args)
+
+    return hook
 
 
 def _abandon(pool: ProcessPoolExecutor) -> None:

@@ -234,3 +234,23 @@ def test_an_abandoned_pool_kills_its_workers_without_waiting():
     _abandon(pool)
     assert time.monotonic() - start < 30
     assert not any(p.is_alive() for p in processes)
+
+
+def test_the_pool_managers_errors_are_dropped_only_once_the_pool_is_broken():
+    import threading
+
+    from experiments.runner import quiet_manager_hook
+
+    seen: list[str] = []
+    manager, other = threading.Thread(target=lambda: None), threading.Thread(target=lambda: None)
+    broken = [False]
+    hook = quiet_manager_hook(manager, lambda: broken[0], lambda a: seen.append(a.thread.name))
+
+    def args(thread):
+        return threading.ExceptHookArgs([RuntimeError, RuntimeError("x"), None, thread])
+
+    hook(args(manager))  # a healthy pool's manager failing is a real error: passed on
+    broken[0] = True
+    hook(args(manager))  # after a worker died: dropped
+    hook(args(other))  # any other thread: passed on
+    assert seen == [manager.name, other.name]

@@ -48,6 +48,7 @@ from linslam.linear.structure import BlockPattern, Ordering, block_pattern, uppe
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
+    from linslam.linear.config import GaussNewtonUpdate
     from linslam.linear.gps import PositionRows
 
 
@@ -310,42 +311,6 @@ def objective(graph: PoseGraph, poses: FloatArray, extra: PositionRows | None = 
     return c if extra is None else c + extra.cost(poses[:, 0] + 1j * poses[:, 1])
 
 
-def rotation_step(
-    graph: PoseGraph,
-    poses: FloatArray,
-    anchor: int | None,
-    solver: Solver = "auto",
-    halvings: int = 10,
-    extra: PositionRows | None = None,
-    ordering: Ordering = "auto",
-    cost_before: float | None = None,
-    delta_at: Callable[[FloatArray], FloatArray] | None = None,
-    anchor_position: complex | None = None,
-) -> tuple[FloatArray, float, float, float]:
-    """One Gauss-Newton step for the headings, the positions solved exactly at them
-    (`position_system`): theta + alpha omega for the step's heading part omega, alpha halved
-    until the objective decreases; (new poses, cost before, cost after, step length), as
-    `gauss_newton_step`. `anchor_position` is the held position (default: the anchor's in
-    `poses`; with `anchor` None, the linearisation point)."""
-    delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering) if (
-        delta_at is None) else delta_at(poses)
-    before = objective(graph, poses, extra) if cost_before is None else cost_before
-    if anchor_position is None:
-        held = 0 if anchor is None else anchor
-        anchor_position = complex(poses[held, 0], poses[held, 1])
-    alpha = 1.0
-    for _ in range(halvings + 1):
-        theta = poses[:, 2] + alpha * delta[:, 2]
-        positions, _ = position_system(graph, theta, anchor, anchor_position, solver, extra,
-                                       ordering)
-        new = se2.from_heading(positions, theta)
-        after = objective(graph, new, extra)
-        if after < before:
-            return new, before, after, alpha
-        alpha *= 0.5
-    return poses, before, before, 0.0
-
-
 def gauss_newton_step(
     graph: PoseGraph,
     poses: FloatArray,
@@ -356,24 +321,41 @@ def gauss_newton_step(
     ordering: Ordering = "auto",
     cost_before: float | None = None,
     delta_at: Callable[[FloatArray], FloatArray] | None = None,
+    update: GaussNewtonUpdate = "pose",
+    anchor_position: complex | None = None,
 ) -> tuple[FloatArray, float, float, float]:
     """One Gauss-Newton step from `poses` (anchor fixed), shortened by halving until the
     objective decreases: (new poses, cost before, cost after, step length).
 
-    The step is kept only when it lowers the cost; after `halvings` failed halvings the
-    poses are returned unchanged with step length 0. `cost_before` is the cost at `poses`
-    when the caller has it. `delta_at(poses)` replaces the exact step (`gauss_newton_delta`)
-    by another descent direction (`linslam.linear.truncated`).
+    `update` "pose" applies the step xi to every pose, T Exp(alpha xi); "rotation" only its
+    heading part omega, theta + alpha omega, with the positions solved exactly at the new
+    headings (`position_system`; `anchor_position` is the held position, by default the
+    anchor's in `poses`, with `anchor` None the linearisation point). The step is kept only
+    when it lowers the cost; after `halvings` failed halvings the poses are returned unchanged
+    with step length 0. `cost_before` is the cost at `poses` when the caller has it.
+    `delta_at(poses)` replaces the exact step (`gauss_newton_delta`) by another descent
+    direction (`linslam.linear.truncated`).
     """
     if delta_at is None:
         delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
     else:
         delta = delta_at(poses)
+    if anchor_position is None:
+        held = 0 if anchor is None else anchor
+        anchor_position = complex(poses[held, 0], poses[held, 1])
+
+    def candidate(alpha: float) -> FloatArray:
+        if update == "pose":
+            return se2.compose(poses, se2.exp(alpha * delta))
+        theta = poses[:, 2] + alpha * delta[:, 2]
+        positions, _ = position_system(graph, theta, anchor, anchor_position, solver, extra,
+                                       ordering)
+        return se2.from_heading(positions, theta)
 
     before = objective(graph, poses, extra) if cost_before is None else cost_before
     alpha = 1.0
     for _ in range(halvings + 1):
-        new = se2.compose(poses, se2.exp(alpha * delta))
+        new = candidate(alpha)
         after = objective(graph, new, extra)
         if after < before:
             return new, before, after, alpha

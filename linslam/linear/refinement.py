@@ -7,7 +7,7 @@ then `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each sol
 factorization ("direct"), by preconditioned conjugate gradients ("pcg") or, after a factored
 first step, by conjugate gradients preconditioned with that factor ("reuse";
 `linslam.linear.truncated`), and applied to the poses ("pose") or to the headings alone with
-the positions solved exactly at them ("rotation", `refine.rotation_step`); then, with
+the positions solved exactly at them ("rotation", `refine.gauss_newton_step`); then, with
 `final_position_solve` after "pose" steps, the positions once more given the final
 rotations. Holding the rotations, the position solve is exact, so that last solve
 never raises the objective (it is kept only when it lowers it, which guards against rounding).
@@ -30,7 +30,6 @@ from linslam.linear.refine import (
     gauss_newton_system,
     objective,
     position_system,
-    rotation_step,
 )
 from linslam.linear.truncated import (
     PcgStep,
@@ -89,17 +88,12 @@ def refine_estimate(
     after: float | None = None
     rotation = config.gauss_newton_update == "rotation"
     for _ in range(config.gauss_newton_steps):
-        if rotation:
-            poses, cost_in, after, alpha = rotation_step(
-                graph, poses, fixed_anchor, config.solver, extra=rows,
-                ordering=config.ordering, cost_before=after, delta_at=delta_at,
-                anchor_position=complex(poses[anchor, 0], poses[anchor, 1]),
-            )
-        else:
-            poses, cost_in, after, alpha = gauss_newton_step(
-                graph, poses, fixed_anchor, config.solver, extra=rows,
-                ordering=config.ordering, cost_before=after, delta_at=delta_at,
-            )
+        poses, cost_in, after, alpha = gauss_newton_step(
+            graph, poses, fixed_anchor, config.solver, extra=rows,
+            ordering=config.ordering, cost_before=after, delta_at=delta_at,
+            update=config.gauss_newton_update,
+            anchor_position=complex(poses[anchor, 0], poses[anchor, 1]),
+        )
         before = cost_in if before is None else before
         alphas.append(alpha)
         if alpha == 0:  # no step lowered the cost: the next would start from the same point

@@ -220,16 +220,21 @@ def _abandon(pool: ProcessPoolExecutor) -> None:
     executor's only handles on them."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
     manager = getattr(pool, "_executor_manager_thread", None)
-    pool.shutdown(wait=False, cancel_futures=True)
+    # best effort on a broken pool: a pipe or process handle its manager thread closed under
+    # us (CPython 3.11 races) is no error of the user's, whom the caller tells what died
+    with contextlib.suppress(OSError, ValueError):
+        pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
-        if process.is_alive():
-            process.kill()
+        with contextlib.suppress(OSError, ValueError):
+            if process.is_alive():
+                process.kill()
     # with its workers dead the manager thread ends; it reaps them too, so wait for it before
     # anyone asks a worker whether it is alive
     if manager is not None:
         manager.join(timeout=10)
     for process in processes:
-        process.join(timeout=10)
+        with contextlib.suppress(OSError, ValueError):
+            process.join(timeout=10)
 
 
 def _dask(todo: list[Trial], address: str, section: str, cache: str | None) -> Iterator[Output]:

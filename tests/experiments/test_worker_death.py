@@ -53,7 +53,7 @@ def test_pool_worker_killed(tmp_path):
     proc = _run(config, out, "--jobs", "2")
     _kill_a_worker(proc)
     _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 1 and "did not finish" in err and "Traceback" not in err
+    assert proc.returncode == 1 and "did not finish" in err and "Traceback" not in err, err
     finished = pd.read_csv(out / "results.csv")
     assert len(finished) < 3 and (finished.status != "failed").all()
     again = _run(config, out, "--jobs", "2")

@@ -191,16 +191,31 @@ def grouped_bars(
     fig, ax = plt.subplots(figsize=(max(6.4, 0.9 * len(groups) * max(1, len(bars)) ** 0.5), 4.2))
     width = 0.8 / max(len(bars), 1)
     xs = np.arange(len(groups))
+    shown: list[float] = []
     for k, bar in enumerate(bars):
         st = method_style(bar.split("/")[0])
         vals = [float(table.loc[g, bar]) if bar in table.columns else np.nan for g in groups]
+        shown += vals
         ax.bar(xs + (k - (len(bars) - 1) / 2) * width, vals, width, color=st.color, label=bar)
     ax.set_xticks(xs, list(groups), rotation=15 if len(groups) > 4 else 0)
     _finish(ax, "", ylabel, title, False, logy)
-    low, high = ax.get_ylim()  # headroom for the legend above the tallest bar
-    ax.set_ylim(low, high * (4.0 if logy else 1.35))
+    ax.set_ylim(*bar_limits(shown, ax.get_ylim(), logy))
     ax.legend(fontsize=7, loc="upper center", ncol=min(4, max(1, len(bars))))
     return save(fig, folder, name)
+
+
+def bar_limits(values: Sequence[float], auto: tuple[float, float], logy: bool
+               ) -> tuple[float, float]:
+    """The y range of a bar chart from matplotlib's `auto` one: headroom for the legend above
+    the tallest bar and, on a log axis (where bars have no zero to stand on), the bottom a
+    factor 3 below the shortest positive bar, so that it shows as a bar and not a sliver."""
+    low, high = auto
+    if not logy:
+        return low, high * 1.35
+    positive = [v for v in values if np.isfinite(v) and v > 0]
+    if positive:
+        low = min(low, min(positive) / 3.0)
+    return low, high * 4.0
 
 
 def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str, logx: bool, logy: bool) -> None:

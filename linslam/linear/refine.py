@@ -277,6 +277,22 @@ def position_system(
     return anchor_position + step[0::2] + 1j * step[1::2], system
 
 
+def poses_at_headings(
+    graph: PoseGraph,
+    theta: FloatArray,
+    anchor: int | None,
+    anchor_position: complex,
+    solver: Solver = "auto",
+    extra: PositionRows | None = None,
+    ordering: Ordering = "auto",
+) -> tuple[FloatArray, EdgeSystem | None]:
+    """The poses (n, 3) with headings `theta` and the positions `position_system` solves
+    exactly at them, and that solve's factored system."""
+    positions, system = position_system(graph, theta, anchor, anchor_position, solver, extra,
+                                        ordering)
+    return se2.from_heading(positions, theta), system
+
+
 def gauss_newton_delta(
     graph: PoseGraph,
     poses: FloatArray,
@@ -347,10 +363,8 @@ def gauss_newton_step(
     def candidate(alpha: float) -> FloatArray:
         if update == "pose":
             return se2.compose(poses, se2.exp(alpha * delta))
-        theta = poses[:, 2] + alpha * delta[:, 2]
-        positions, _ = position_system(graph, theta, anchor, anchor_position, solver, extra,
-                                       ordering)
-        return se2.from_heading(positions, theta)
+        return poses_at_headings(graph, poses[:, 2] + alpha * delta[:, 2], anchor,
+                                 anchor_position, solver, extra, ordering)[0]
 
     before = objective(graph, poses, extra) if cost_before is None else cost_before
     alpha = 1.0

@@ -29,7 +29,7 @@ from linslam.linear.refine import (
     gauss_newton_step,
     gauss_newton_system,
     objective,
-    position_system,
+    poses_at_headings,
 )
 from linslam.linear.truncated import (
     PcgStep,
@@ -73,11 +73,9 @@ def refine_estimate(
     """Run `config`'s refinement from the rotations `theta` and the virtual positions."""
     if config.position_refinement == "none":
         return Refined(se2.from_heading(positions, theta), None, 0, "")
-    positions, position_factor = position_system(
-        graph, theta, fixed_anchor, positions[anchor], config.solver, extra=rows,
-        ordering=config.ordering,
+    poses, position_factor = poses_at_headings(
+        graph, theta, fixed_anchor, positions[anchor], config.solver, rows, config.ordering
     )
-    poses = se2.from_heading(positions, theta)
     if config.position_refinement != "gauss-newton":
         return Refined(poses, None, 0, "")
 
@@ -111,14 +109,14 @@ def refine_estimate(
     steps = ", ".join(f"x{a:g}" for a in alphas)
     message = f"Gauss-Newton steps {steps}" if alphas[0] > 0 else "Gauss-Newton step rejected"
     message += f" (cost {before:.6g} -> {after:.6g})"
-    if rotation and alphas[0] > 0:
-        message += "; positions solved at the step's headings"
+    if rotation:  # the positions are already the exact solve at the final headings
+        if alphas[0] > 0:
+            message += "; positions solved at the step's headings"
     elif config.final_position_solve:
-        final, _ = position_system(
+        candidate, _ = poses_at_headings(
             graph, poses[:, 2], fixed_anchor, complex(poses[anchor, 0], poses[anchor, 1]),
-            config.solver, extra=rows, ordering=config.ordering,
+            config.solver, rows, config.ordering,
         )
-        candidate = se2.from_heading(final, poses[:, 2])
         final_cost = objective(graph, candidate, rows)
         kept = final_cost < after
         diagnostics.update(final_position_cost=final_cost, final_position_kept=kept)

@@ -494,20 +494,27 @@ def block_pattern(
     nnz = int(indptr[-1])
     expanded = (k * node_rows[:, None] + a).reshape(-1)  # node column c's rows, k each
     start = k * node_ptr[np.arange(size) // k] - indptr[:-1]  # per block column
-    indices = expanded[np.arange(nnz) + np.repeat(start, col_counts)]
+    indices = np.take(expanded, np.arange(nnz) + np.repeat(start, col_counts))
     # every edge's 2k x 2k block, (end, component) by (end, component), ends (i, j)
     ends = np.stack([rank[np.asarray(i)], rank[np.asarray(j)]], axis=1)
+    m = len(ends)
     col_node = np.maximum(ends, 0)[:, None, :]  # (m, 1, 2): the node column of each pair
     base = k * k * node_ptr[col_node] + k * (q - node_ptr[col_node])  # (m, 2, 2)
     stride = k * counts[np.maximum(ends, 0)]  # (m, 2): the rows of each end's block column
     # entry (row, col) of the 2k x 2k block, row = k end_r + a, col = k end_c + b, sits at
-    # base[end_r, end_c] + a + stride[end_c] b: the upper triangle, then the mirrors
+    # base[end_r, end_c] + b stride[end_c] + a: `starts` holds the first two terms for every
+    # (end_r, end_c, b), so each entry is one gather of its 4 k columns (two gathers of the
+    # (m, 2, 2) arrays took 3x as long); the upper triangle, then the mirrors
+    starts = (base[:, :, :, None] + stride[:, None, :, None] * a).reshape(m, 4 * k)
     up_r, up_c, off = triangle(k)
     rows = np.concatenate([up_r, up_c[off]])
     cols = np.concatenate([up_c, up_r[off]])
-    end_r, end_c = rows // k, cols // k
-    targets = base[:, end_r, end_c] + rows % k + stride[:, end_c] * (cols % k)  # (m, 4 k^2)
-    np.putmask(targets, q[:, end_r, end_c] < 0, nnz)
+    pair = 2 * (rows // k) + cols // k  # (end_r, end_c) as a flat index into (2, 2)
+    targets = np.take(starts, k * pair + cols % k, axis=1)  # (m, 4 k^2)
+    targets += rows % k
+    held = q.reshape(m, 4) < 0  # only the few edges on the held node have such pairs
+    on_held = np.flatnonzero(held.any(axis=1))
+    targets[on_held] = np.where(held[on_held][:, pair], nnz, targets[on_held])
     targets = targets.reshape(-1)
     # SciPy keeps int32 indices while they fit and would convert int64 ones on every matrix
     csc_indptr: SparseIndexArray = indptr.astype(np.int32)

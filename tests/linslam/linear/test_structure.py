@@ -64,12 +64,13 @@ def test_edge_systems_match_dense_lstsq(solver, ordering, k):
 
 
 @pytest.mark.parametrize(("solver", "ordering"), CASES)
-def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering):
+@pytest.mark.parametrize(("k", "fixed"), [(3, 4), (2, 0), (1, 9), (3, -1)])
+def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering, k, fixed):
     g = noisy_graph(2)
     rng = np.random.default_rng(6)
-    m, n, k, fixed = g.n_edges, g.n_poses, 3, 4
+    m, n = g.n_edges, g.n_poses
     Ai, Aj = rng.normal(size=(m, k, k)), rng.normal(size=(m, k, k))
-    W = g.information
+    W = g.information[:, :k, :k]
     H_full, _ = assemble_normal(g.i, g.j, Ai, Aj, W, np.zeros((m, k)), n)
     order = ordering if solver == "cholmod" else "natural"
     pattern = structure.block_pattern(g.i, g.j, n, k, fixed, order)
@@ -84,6 +85,7 @@ def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering):
     # the ordering is a permutation of the free unknowns, node blocks kept together
     assert sorted(pattern.index[keep]) == list(range(pattern.size))
     assert np.all(np.diff(pattern.index.reshape(n, k)[np.arange(n) != fixed], axis=1) == 1)
+    assert np.array_equal(keep, np.repeat(np.arange(n) != fixed, k))
 
 
 @pytest.mark.parametrize(("solver", "ordering"), CASES)

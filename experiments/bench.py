@@ -11,10 +11,10 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
   warmer caches than theirs: measured, it gave intel a reference 30 % lower);
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
-  fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the
-  Gauss-Newton step, with it as a pose step followed by the final position solve (the
-  previous preset) or alone, with a second step, or with the step by preconditioned
-  conjugate gradients (`--variants`, the time-budget neighbours).
+  fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the heading
+  solve (the previous preset), without the Gauss-Newton step, with it as a pose step followed
+  by the final position solve or alone, with a second step, or with the step by
+  preconditioned conjugate gradients (`--variants`, the time-budget neighbours).
 
 Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
 the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
@@ -301,6 +301,7 @@ def bench_graph(
 
 #: linear-best's neighbours under the time budget (`--variants`)
 VARIANTS = (
+    ("linear-best@nohs", {"heading_solve": "false"}),
     ("linear-best@linear", {"position_refinement": "linear"}),
     ("linear-best@pose", {"gauss_newton_update": "pose"}),
     ("linear-best@gn1", {"gauss_newton_update": "pose", "final_position_solve": "false"}),

@@ -46,14 +46,17 @@ def geomean(x: list[float]) -> float:
 #: exact step, then K - 1 steps of CG preconditioned by its factor (`linslam.linear.truncated`);
 #: "@C" sets the CG iterations (reuse2@5); "+pos" adds the final position solve after pose
 #: steps; a trailing "r" makes them rotation steps (`gauss_newton_update = "rotation"`, the
-#: positions solved at each step's headings)
+#: positions solved at each step's headings); "+hs" first solves the headings from the rotation
+#: measurements in the recovered rotations' basin (`heading_solve`)
 REFINEMENTS = ("linear", "gn1", "gn2", "pcg1", "pcg2", "reuse2@5", "gn1+pos", "gn2+pos",
-               "pcg1+pos", "pcg2+pos", "gn1r", "gn2r", "pcg1r", "pcg2r")
+               "pcg1+pos", "pcg2+pos", "gn1r", "gn2r", "pcg1r", "pcg2r", "linear+hs",
+               "gn1r+hs", "gn2r+hs", "pcg1r+hs")
 
 SOLVERS = {"gn": "direct", "pcg": "pcg", "reuse": "reuse"}
 
 
 def config_of(L: float, variance: str, refinement: str) -> LinearConfig:
+    refinement, hs, _ = refinement.partition("+hs")
     steps, final, _ = refinement.partition("+pos")
     rotation = steps.endswith("r") and refinement != "linear"
     label, _, cg = steps.removesuffix("r").partition("@") if rotation else steps.partition("@")
@@ -66,6 +69,7 @@ def config_of(L: float, variance: str, refinement: str) -> LinearConfig:
         gauss_newton_cg_iterations=int(cg) if cg else 10,
         final_position_solve=bool(final),
         gauss_newton_update="rotation" if rotation else "pose",
+        heading_solve=bool(hs),
     )
 
 

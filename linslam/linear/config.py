@@ -84,6 +84,18 @@ class LinearConfig(OutlierKnobs):
     `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each halved until it
     lowers the objective (at most 10 times, else not taken)."""
 
+    heading_solve: bool = False
+    """With position_refinement "linear" or "gauss-newton": before the position solve, the
+    recovered headings are replaced by the exact minimiser of the rotation measurements' part
+    of the objective, sum w_ij wrap(theta_j - theta_i - theta_ij)^2 (w_ij the heading's
+    marginal information), among headings whose residuals wrap as at the recovered ones: one
+    Laplacian solve (`linslam.linear.headings`; beyond the paper). The virtual-point solution
+    settles the 2 pi ambiguities that LAGO settles along a spanning tree, the rotation
+    measurements then pin the relative headings that the shrinking far frames leave loose
+    (a generated 100,000-pose Manhattan-like graph: the position solve's objective 3.7e6 ->
+    1.0e6, after one Gauss-Newton rotation step 6.1e5 -> 3.8e5). Ignored with
+    position_refinement "none": the virtual positions belong to the recovered headings."""
+
     gauss_newton_steps: int = 1
     """With position_refinement "gauss-newton": how many Gauss-Newton steps (each relinearised,
     refactored and halved as described there) follow the linear position solve (beyond the
@@ -329,6 +341,7 @@ def best_preset() -> LinearConfig:
         gauss_newton_steps=1,
         gauss_newton_update="rotation",
         final_position_solve=True,
+        heading_solve=True,
     )
 
 

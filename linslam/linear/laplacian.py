@@ -64,16 +64,17 @@ def translation_laplacian(
     solver: Solver = "auto",
     ordering: Ordering = "auto",
     weight: FloatArray | None = None,
+    what: str = "the translation Laplacian",
 ) -> TranslationLaplacian:
     """Factor the weighted graph Laplacian with node `fixed` held: edge weights `weight`, by
-    default the isotropic translation weights tr(I_tt) / 2."""
+    default the isotropic translation weights tr(I_tt) / 2 (`what` names it in errors)."""
     backend = resolve_solver(solver)
     order = ordering if backend == "cholmod" else "natural"
     pattern = block_pattern(graph.i, graph.j, graph.n_poses, 1, fixed, order)
     w = translation_weights(graph.information) if weight is None else weight
     blocks = w[:, None, None] * np.array([[1.0, -1.0], [-1.0, 1.0]])
     fact = factorize(
-        pattern.matrix(blocks), backend, "the translation Laplacian",
+        pattern.matrix(blocks), backend, what,
         preordered=backend == "cholmod", pattern_key=pattern.key,
     )
     return TranslationLaplacian(pattern, fact, w)

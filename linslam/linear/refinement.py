@@ -1,7 +1,9 @@
 """Step 6 of the linear back-end: the configured refinement after the paper's method (BEYOND THE
 PAPER; `position_refinement`, `gauss_newton_*`, `final_position_solve`).
 
-"linear": the positions given the recovered rotations (`refine.position_system`), the exact
+With `heading_solve` the recovered rotations are first re-estimated from the rotation
+measurements alone, in their basin (`linslam.linear.headings`). "linear": the positions given
+the recovered rotations (`refine.position_system`), the exact
 minimiser of GTSAM's objective over the positions with the rotations held. "gauss-newton":
 then `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each solved by a
 factorization ("direct"), by preconditioned conjugate gradients ("pcg") or, after a factored
@@ -23,6 +25,7 @@ import numpy as np
 from linslam import se2
 from linslam.graph import PoseGraph
 from linslam.linear.config import LinearConfig
+from linslam.linear.headings import heading_solve
 from linslam.linear.laplacian import translation_laplacian
 from linslam.linear.refine import (
     EdgeSystem,
@@ -73,6 +76,8 @@ def refine_estimate(
     """Run `config`'s refinement from the rotations `theta` and the virtual positions."""
     if config.position_refinement == "none":
         return Refined(se2.from_heading(positions, theta), None, 0, "")
+    if config.heading_solve:
+        theta = heading_solve(graph, theta, anchor, config.solver, config.ordering)
     poses, position_factor = poses_at_headings(
         graph, theta, fixed_anchor, positions[anchor], config.solver, rows, config.ordering
     )

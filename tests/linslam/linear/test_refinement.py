@@ -83,7 +83,12 @@ def test_best_preset_recovers_noise_free_graphs_exactly():
     g = tree_with_chords(40, 40, rng, information=correlated_information(rng, 79))
     est = solve_linear(g, best_preset())
     assert est.cost is not None and est.cost < 1e-16
-    assert est.diagnostics["gn_step"] == 1.0
+    # the heading solve recovers noise-free headings, so the position solve is already exact
+    # and the Gauss-Newton step finds nothing to lower
+    assert est.diagnostics["gn_cost_before"] < 1e-16
+    without = solve_linear(g, dataclasses.replace(best_preset(), heading_solve=False))
+    assert without.cost is not None and without.cost < 1e-16
+    assert without.diagnostics["gn_step"] == 1.0
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -111,8 +116,9 @@ def test_a_rotation_step_survives_heading_errors_that_break_the_pose_step(seed):
     in the heading errors) overshoots, it is halved and ends far above the truth's cost (an
     upper bound on the optimum); the heading step with exact positions goes below it."""
     g, theta, positions = rough_start(seed, n=300, chords=30, rotation_noise=0.4)
-    pose = dataclasses.replace(best_preset(), gauss_newton_update="pose")
-    rot = refine_estimate(g, best_preset(), theta, positions, 0, 0, None)
+    steps_alone = dataclasses.replace(best_preset(), heading_solve=False)
+    pose = dataclasses.replace(steps_alone, gauss_newton_update="pose")
+    rot = refine_estimate(g, steps_alone, theta, positions, 0, 0, None)
     ref = refine_estimate(g, pose, theta, positions, 0, 0, None)
     assert ref.diagnostics["gn_step"] < 1.0 and rot.diagnostics["gn_step"] == 1.0
     assert rot.cost is not None and ref.cost is not None

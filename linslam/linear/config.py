@@ -282,21 +282,32 @@ def best_preset() -> LinearConfig:
     Figures (f/f* on intel / manhattan / city10000; generated: geometric mean and worst f/f*,
     geometric mean and worst of ATE / ATE(optimum) against the truth; ATE against the optimum
     on the real files, LAGO's being 0.017 / 0.246 / 0.0047 m):
-    - this preset, L = 300, "propagated", one Gauss-Newton rotation step (its headings, the
-      positions solved exactly at them): 1.0000 / 1.0000 / 1.0000; generated 1.00004, worst
-      1.0002, ATE 1.009 (worst 1.073); 0.00025 / 0.0010 / 0.00044 m.
-    - the same step as a pose step, then the final position solve (the previous preset): the
-      same on the three files, where the pose step is taken whole (and the two are then the
-      same computation), but generated 1.017, worst 1.144 (manhattan seed 1, spread 4: the
-      pose step halved twice), ATE 1.000 (worst 1.073).
+    - this preset, L = 300, "propagated", the heading solve (`heading_solve`: the rotation
+      measurements' exact minimiser in the recovered rotations' basin), the position solve,
+      one Gauss-Newton rotation step (its headings, the positions solved exactly at them):
+      1.0000 / 1.0000 / 1.0000; generated 1.00001, worst 1.0001, ATE 1.0025 (worst 1.019);
+      0.00023 / 0.00092 / 0.00049 m. With the heading solve the virtual-point solution
+      contributes only the 2 pi multiples of the rotation residuals, so every L and both
+      variances of the grid give these figures to the digits shown; at scale those multiples
+      are what LAGO's spanning tree gets wrong (a generated 100,000-pose Manhattan-like graph,
+      f* = 8.97e4 from LM: this preset f/f* 4.27 and ATE against the truth 10 m, without the
+      heading solve 6.78 and 25 m, LAGO 363 and 109 m, linear-paper 1953).
+    - the same without the heading solve (the previous preset): 1.0000 on the three files;
+      generated 1.00004, worst 1.0002, ATE 1.009 (worst 1.073); 0.00025 / 0.0010 / 0.00044 m.
+    - the step as a pose step, then the final position solve (the preset before), no heading
+      solve: the same on the three files, where the pose step is taken whole (and the two are
+      then the same computation), but generated 1.017, worst 1.144 (manhattan seed 1, spread
+      4: the pose step halved twice), ATE 1.000 (worst 1.073).
     - a pose step without the final position solve (the preset before): 1.0005 / 1.027 / 1.0027;
       generated 1.069, worst 1.162, ATE 1.001 (worst 1.080); 0.0008 / 0.0045 / 0.0029 m.
     - "linear" only: 1.051 / 1.065 / 1.193; generated 1.143, worst 1.433, ATE 1.081 (worst
       2.16); 0.053 / 0.21 / 0.20 m (since the position solve is exact, manhattan's 1.164
-      became 1.065).
+      became 1.065); with the heading solve 1.051 / 1.011 / 1.181, generated 1.109, worst
+      1.272, ATE 1.105 (worst 2.21).
     - two Gauss-Newton steps and the final solve: 1.0000 on all three; generated 1.004, worst
       1.036, ATE 0.996; 1.3e-5 / 4.1e-5 / 1.5e-5 m. Two rotation steps: generated 1.00000,
-      worst 1.00000, ATE 1.000; 2.9e-6 / 7.5e-6 / 3.0e-6 m.
+      worst 1.00000, ATE 1.000; 2.9e-6 / 7.5e-6 / 3.0e-6 m (with the heading solve 3.4e-6 /
+      5.8e-6 / 2.8e-6 m).
     - truncated steps (`gauss_newton_solver = "pcg"`, 10 CG iterations), one step and the
       final solve: 1.0012 / 1.0013 / 1.0015; generated 1.005, worst 1.017, but ATE 1.056
       (worst 2.06) and 0.035 / 0.16 / 0.034 m: CG leaves the long-wavelength error that costs
@@ -309,9 +320,11 @@ def best_preset() -> LinearConfig:
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
     experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; runs
     on the 2-core machine, whose neighbours move ratios by 20 % between runs): this preset
-    2.54-2.72 / 2.99-3.30 / 2.51-2.71x over eight runs (experiments/bench_baseline.json:
-    2.72 / 3.27 / 2.71x), the pose step with the final position solve 2.25-2.97 / 3.10-3.45 /
-    1.92-2.80x (linear-paper itself
+    2.71-2.77 / 3.20-3.23 / 2.84-2.96x over three runs (experiments/bench_baseline.json), the
+    heading solve adding 4-7 % (0.7 / 1.4 / 5.1 ms; linear-best with and without it timed in
+    turn, median ratio 1.07 / 1.07 / 1.04); without it (the previous preset) 2.54-2.72 /
+    2.99-3.30 / 2.51-2.71x over eight runs; the pose step with the final position solve
+    2.25-2.97 / 3.10-3.45 / 1.92-2.80x (linear-paper itself
     became faster again, 10-11 ms on manhattan against 11.4 before and 14.3 before that, once
     the direct methods stopped evaluating the cost inside their timing, so the multiples grew
     while linear-best's time fell, 39 to 31-33 ms there); a pose step alone 1.7-2.8x; "linear"
@@ -319,14 +332,15 @@ def best_preset() -> LinearConfig:
     files: a Gauss-Newton step (Jacobians, the 3n x 3n system, its factorization, the cost)
     alone takes about as long as linear-paper's whole solve, and CHOLMOD's numeric
     factorizations alone (the complex, two position and the Gauss-Newton systems: 2.4 + 2.3 +
-    4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose one rotation step over the
-    rule's "linear": it reaches the optimum on the three real files (f/f* 1.0000, the issue's
-    target <= 1.01) with ATE against the optimum 10-250x below LAGO's, and on every generated
-    graph (worst 1.0002), for one Gauss-Newton factorization and one 2n x 2n position
-    factorization more (an n x n Laplacian one when the translation information is
-    isotropic, as in city10000 and the generated families); the budget is the rule's, the
-    deviation is reported. Set `gauss_newton_steps=2` for the optimum to 1e-5 m, or
-    `position_refinement=linear` to keep the budget strictly.
+    4.4 + 2.3 ms on manhattan) are 4.7x the paper's. We chose the heading solve and one
+    rotation step over the rule's "linear": they reach the optimum on the three real files
+    (f/f* 1.0000, the issue's target <= 1.01) with ATE against the optimum 10-270x below
+    LAGO's, and on every generated graph (worst 1.0001), for one n x n Laplacian, one
+    Gauss-Newton and one 2n x 2n position factorization more (another n x n Laplacian one
+    when the translation information is isotropic, as in city10000 and the generated
+    families); the budget is the rule's, the deviation is reported. Set
+    `gauss_newton_steps=2` for the optimum to 1e-5 m, or `position_refinement=linear`
+    (with `heading_solve=false`) to keep the budget strictly.
 
     The earlier preset (L = 30, the paper's scalar variance) was metres off on manhattan.g2o
     (1.14 m against 0.005 m with L >= 100 and propagated variances); the `knobs` experiment

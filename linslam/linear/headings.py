@@ -27,14 +27,19 @@ from linslam.graph import PoseGraph
 from linslam.linear.laplacian import translation_laplacian
 from linslam.linear.sparse_solve import Solver
 from linslam.linear.structure import Ordering
-from linslam.linear.variance import covariances
 from linslam.types import FloatArray
 
 
 def heading_weights(information: FloatArray) -> FloatArray:
     """1 / C_tt per edge: the information of the heading alone, the translation marginalised
-    (I_tt - I_tr I_rr^-1 I_rt, the Schur complement; equal to I_tt without cross terms)."""
-    return 1.0 / covariances(information)[:, 2, 2]
+    (the Schur complement I_tt - I_tp I_pp^-1 I_pt; equal to I_tt without cross terms).
+
+    C_tt = (I_xx I_yy - I_xy^2) / det I by the adjugate, so 1 / C_tt = det I / that minor,
+    and det I = minor I_tt + the cofactor terms of the heading column."""
+    a, b, c = information[:, 0, 0], information[:, 0, 1], information[:, 0, 2]
+    d, e, f = information[:, 1, 1], information[:, 1, 2], information[:, 2, 2]
+    minor = a * d - b * b
+    return np.asarray(f - (a * e * e - 2.0 * b * c * e + d * c * c) / minor, dtype=np.float64)
 
 
 def heading_solve(

@@ -320,7 +320,8 @@ def best_preset() -> LinearConfig:
     Time, as a multiple of linear-paper's on intel / manhattan / city10000 (`python -m
     experiments.bench --repeats 5 --variants`, one process, BLAS on one thread, medians; runs
     on the 2-core machine, whose neighbours move ratios by 20 % between runs): this preset
-    2.71-2.77 / 3.20-3.23 / 2.84-2.96x over three runs (experiments/bench_baseline.json), the
+    2.70-2.77 / 3.20-3.29 / 2.68-2.96x over four runs (experiments/bench_baseline.json:
+    2.70 / 3.29 / 2.68x), the
     heading solve adding 4-7 % (0.7 / 1.4 / 5.1 ms; linear-best with and without it timed in
     turn, median ratio 1.07 / 1.07 / 1.04); without it (the previous preset) 2.54-2.72 /
     2.99-3.30 / 2.51-2.71x over eight runs; the pose step with the final position solve

@@ -11,7 +11,8 @@
    substitution p_i = (p_iy - i p_ix)/(1 - i);
 4. scale: Procedure 7 picks rho;
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
-6. refinement (beyond the paper): optional second linear solve, optional Gauss-Newton step.
+6. refinement (beyond the paper): optional heading solve (the rotation measurements in the
+   recovered rotations' basin), second linear solve, Gauss-Newton steps.
 
 GPS (paper section 4.2, Procedure 8; `linslam.linear.gps`): the fixes' equations on node
 positions are substituted onto the virtual points and stacked with the edge equations in step
@@ -499,5 +500,6 @@ register(
     "linear-best",
     _named("linear-best"),
     best_preset,
-    "Linear virtual-coordinate back-end, the most accurate knobs on generated graphs",
+    "Linear virtual-coordinate back-end, the most accurate knobs (generated and real graphs; "
+    "heading solve, position solve, one Gauss-Newton rotation step)",
 )

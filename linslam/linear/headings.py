@@ -54,9 +54,6 @@ def heading_solve(
     heading kept (the problem fixes headings only up to a common rotation)."""
     w = heading_weights(graph.information)
     r = se2.wrap_angle(theta[graph.j] - theta[graph.i] - graph.measurement[:, 2])
-    n = graph.n_poses
-    # the gradient of sum w (r + d_j - d_i)^2 / 2 at d = 0, node by node
-    gradient = np.bincount(graph.j, w * r, n) - np.bincount(graph.i, w * r, n)
     laplacian = translation_laplacian(graph, held, solver, ordering, w, "the heading Laplacian")
-    step = laplacian.pattern.expand(laplacian.solve(-laplacian.pattern.gather(gradient)))
-    return np.asarray(theta + step, dtype=np.float64)
+    return np.asarray(theta + laplacian.difference_step(graph.i, graph.j, w * r),
+                      dtype=np.float64)

@@ -23,7 +23,7 @@ import numpy as np
 from linslam.graph import PoseGraph
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, resolve_solver
 from linslam.linear.structure import BlockPattern, Ordering, block_pattern
-from linslam.types import FloatArray
+from linslam.types import FloatArray, IntArray
 
 #: relative size of the anisotropic part below which I_tt counts as isotropic
 ISOTROPY_TOL = 1e-12
@@ -43,6 +43,20 @@ class TranslationLaplacian:
     def solve(self, B: FloatArray) -> FloatArray:
         """L^-1 B for B (N,) or (N, r) in the reduced order."""
         return np.asarray(self.factorization.solve(B), dtype=np.float64)
+
+    def difference_step(
+        self, i: IntArray, j: IntArray, weighted_residual: FloatArray
+    ) -> FloatArray:
+        """argmin_d sum_e w_e |d_j - d_i + r_e|^2 with d = 0 at the held node, node-major (n,)
+        or (n, r), from w_e r_e (m,) or (m, r) (w the Laplacian's weights)."""
+        wr = np.asarray(weighted_residual, dtype=np.float64)
+        n = len(self.pattern.index)
+        columns = wr.reshape(len(wr), -1).T
+        gradient = np.stack(
+            [np.bincount(j, col, n) - np.bincount(i, col, n) for col in columns], axis=1
+        ).reshape((n, *wr.shape[1:]))
+        return np.asarray(self.pattern.expand(-self.solve(self.pattern.gather(gradient))),
+                          dtype=np.float64)
 
 
 def translation_weights(information: FloatArray) -> FloatArray:

@@ -260,11 +260,7 @@ def position_system(
         w = translation_weights(info)
         laplacian = translation_laplacian(graph, anchor, solver, ordering, w / det)
         wd = w[:, None] * np.einsum("mba,mb->ma", M, c)  # (w / det) det M^T c = w M^T c
-        gradient = np.stack([
-            np.bincount(graph.j, wd[:, k], n) - np.bincount(graph.i, wd[:, k], n) for k in (0, 1)
-        ], axis=1)
-        pattern = laplacian.pattern
-        step = pattern.expand(-laplacian.solve(pattern.gather(gradient)))
+        step = laplacian.difference_step(graph.i, graph.j, wd)
         return anchor_position + step[:, 0] + 1j * step[:, 1], None
     extra_normal = None
     if extra is not None:

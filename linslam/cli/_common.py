@@ -112,6 +112,13 @@ def print_json(obj: dict[str, Any]) -> None:
     dump_json(obj, sys.stdout)
 
 
+def output_path(text: str) -> str:
+    """argparse type: a non-blank `-o` path (an empty one would write into the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the output path is empty")
+    return text
+
+
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1 (`--jobs`)."""
     try:

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from linslam.cli._common import output_path
 from linslam.errors import InputError
 
 DEFAULT_OUTPUT = "demo"
@@ -27,7 +28,7 @@ def config_path() -> Path:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the main job: the quick reproduce experiment and its report")
-    p.add_argument("-o", "--output", default=DEFAULT_OUTPUT,
+    p.add_argument("-o", "--output", type=output_path, default=DEFAULT_OUTPUT,
                    help=f"folder for results/ and report/ (default ./{DEFAULT_OUTPUT})")
     p.add_argument("--jobs", type=int, default=1,
                    help="parallel trials (default 1: the quick variant's trials run in-process "

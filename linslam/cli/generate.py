@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from linslam.cli._common import output_path
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("generate", help="generate a synthetic pose graph with ground truth")
@@ -26,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="Gauss-Markov time constant, seconds (default 60)")
     p.add_argument("--outliers", type=float, help="ratio of false loop closures")
     p.add_argument("--outlier-policy", help="random | local | group | local-group")
-    p.add_argument("-o", "--output", required=True, metavar="PREFIX",
+    p.add_argument("-o", "--output", type=output_path, required=True, metavar="PREFIX",
                    help="writes PREFIX.g2o, PREFIX.truth.csv, PREFIX.labels.csv[, PREFIX.gps.csv]")
     p.set_defaults(func=run)
 

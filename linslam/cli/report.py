@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import argparse
 
+from linslam.cli._common import output_path
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="report.md/.html, tables and figures from results")
     p.add_argument("results", help="results folder of `linslam run` (or a folder of them)")
-    p.add_argument("-o", "--output", required=True, help="report folder")
+    p.add_argument("-o", "--output", type=output_path, required=True, help="report folder")
     p.add_argument("--statistic", choices=("median", "mean"), default="median",
                    help="table cells: median and IQR (default) or mean and standard deviation")
     p.add_argument("--list", action="store_true", help="print every file written, not only "

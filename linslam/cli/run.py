@@ -14,13 +14,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from linslam.cli._common import positive_int
+from linslam.cli._common import output_path, positive_int
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run an experiment config into a results directory")
     p.add_argument("config", help="experiment TOML")
-    p.add_argument("-o", "--output", required=True, help="results directory (resumable)")
+    p.add_argument("-o", "--output", type=output_path, required=True,
+                   help="results directory (resumable)")
     p.add_argument("--quick", action="store_true",
                    help="run the [quick] variant (its trials hash apart from the full ones)")
     p.add_argument("--jobs", type=positive_int, default=1,

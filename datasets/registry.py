@@ -4,8 +4,9 @@ Data sets live in a data directory, never in the project: `LINSLAM_DATA` when se
 per-user cache folder `$XDG_CACHE_HOME/linslam` (default `~/.cache/linslam`). `fetch` downloads
 missing files from their public sources into a temporary file in that directory, checks the
 SHA-256 and only then renames it into place, so a failed or corrupted download never leaves a
-file behind. The transport is a parameter (`downloader(url, dest)`), so the checks can be
-exercised offline.
+file behind, and a present file (even one failing its checksum) is only replaced by a good
+download. The transport is a parameter (`downloader(url, dest)`, default `urllib_download`,
+looked up when `fetch` runs), so the checks can be exercised offline.
 """
 
 from __future__ import annotations
@@ -212,7 +213,7 @@ def urllib_download(url: str, dest: Path, timeout: float = 60.0) -> None:
 def fetch(
     names: str | Iterable[str] | None = "all",
     directory: str | os.PathLike[str] | None = None,
-    downloader: Downloader = urllib_download,
+    downloader: Downloader | None = None,
     force: bool = False,
 ) -> list[Status]:
     """Download the named data sets that are missing (all with `force`) and verify them.
@@ -221,8 +222,10 @@ def fetch(
     reported as a mismatch, not overwritten, unless `force`). A download lands in a temporary
     file beside the target and is renamed into place only when its SHA-256 matches; otherwise
     it is deleted and an `InputError` names the data set, the URL and both checksums. A
-    network failure is an `InputError` naming the URL and the reason.
+    network failure is an `InputError` naming the URL and the reason. `downloader` None is
+    this module's `urllib_download`.
     """
+    download = downloader if downloader is not None else urllib_download
     target_dir = Path(directory) if directory is not None else data_dir()
     results = []
     for name in _names(names):
@@ -237,7 +240,7 @@ def fetch(
         tmp = Path(tmp_name)
         try:
             try:
-                downloader(entry.url, tmp)
+                download(entry.url, tmp)
             except (OSError, urllib.error.URLError) as err:
                 reason = getattr(err, "reason", None) or err
                 raise InputError(f"could not download {name!r} from {entry.url}: {reason}") from err

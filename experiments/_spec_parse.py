@@ -28,6 +28,9 @@ QUICK_KEYS = frozenset({"seeds", "graph_options", "methods", "graphs", "sweep", 
 GRAPH_KEYS = frozenset({"label", "kind", "file", "optimum", "optional", "sweep"})
 FILE_GRAPH_KEYS = frozenset({"label", "file", "optimum", "optional"})
 METHOD_KEYS = frozenset({"name", "label", "set", "sweep"})
+SEED_LIMIT = 2**63
+"""Seeds are integers in [0, SEED_LIMIT): numpy's SeedSequence takes no negative entropy, and
+the results table stores the seed as a 64-bit integer."""
 
 
 def _fmt_value(v: Any) -> str:
@@ -76,6 +79,9 @@ class _Ctx:
             raise self.error(where, "expected a list of integers")
         if not value:
             raise self.error(where, "empty seed list (give at least one seed)")
+        bad = next((s for s in value if not 0 <= s < SEED_LIMIT), None)
+        if bad is not None:
+            raise self.error(where, f"seed {bad} is not an integer in [0, 2**63)")
         if len(set(value)) != len(value):
             raise self.error(where, f"repeated seed in {value}")
         return tuple(value)
@@ -158,16 +164,31 @@ def _generator_fields() -> frozenset[str]:
 
 
 def _check_generator(kind: str, options: dict[str, Any], ctx: _Ctx, where: str) -> dict[str, Any]:
-    """The options typed as the generator's fields (the generator validates them)."""
-    from datasets.generate import GenerateConfig
+    """The options typed as the generator's fields (the generator validates them, and that
+    the graph fits in this machine's memory)."""
+    from datasets.generate import GenerateConfig, check_memory
     from linslam.config import apply_overrides
 
     try:
         config = apply_overrides(GenerateConfig(kind=kind),  # type: ignore[arg-type]
                                  {k: as_set_string(v) for k, v in options.items()})
+        check_memory(config)
     except InputError as err:
         raise ctx.error(where, err.message) from None
     return {k: getattr(config, k) for k in options}
+
+
+def _check_real_data(kind: str, options: dict[str, Any], ctx: _Ctx, where: str) -> None:
+    """A `resimulate:NAME` kind needs data set NAME's file (in `data_dir` or the data
+    directory); every trial of it would fail without."""
+    if not kind.startswith("resimulate:"):
+        return
+    from datasets.registry import path
+
+    try:
+        path(kind.split(":", 1)[1], options.get("data_dir"))
+    except InputError as err:
+        raise ctx.error(f"{where}.kind", err.message) from None
 
 
 def _graph_label(g: dict[str, Any]) -> str:
@@ -177,7 +198,7 @@ def _graph_label(g: dict[str, Any]) -> str:
 
 
 def _parse_graphs(tables: list[dict[str, Any]], quick: dict[str, Any] | None, optimum: bool | None,
-                  ctx: _Ctx, where: str) -> list[GraphSpec]:
+                  check: bool, ctx: _Ctx, where: str) -> list[GraphSpec]:
     fields = _generator_fields()
     out: list[GraphSpec] = []
     for k, g in enumerate(tables):
@@ -217,6 +238,8 @@ def _parse_graphs(tables: list[dict[str, Any]], quick: dict[str, Any] | None, op
                 if "sweep" in quick else sweep
         for label, options in _expand(base, fixed, sweep):
             typed = _check_generator(kind, options, ctx, at)
+            if check:
+                _check_real_data(kind, typed, ctx, at)
             out.append(GraphSpec(label, base, kind, None, typed, graph_optimum))
     _unique([_graph_label(g) for g in tables], "graph", ctx, where)
     _unique([g.label for g in out], "graph", ctx, where)
@@ -305,7 +328,8 @@ def _parse_part(data: dict[str, Any], top: dict[str, Any], quick: dict[str, Any]
         if "optimum" in merged else None
     return PartSpec(
         DEFAULT_PART if is_top else str(data["name"]),
-        tuple(_parse_graphs(graphs, quick, optimum, ctx, f"{where}.graphs".lstrip("."))),
+        tuple(_parse_graphs(graphs, quick, optimum, check, ctx,
+                            f"{where}.graphs".lstrip("."))),
         tuple(_parse_methods(methods, quick, check, ctx, f"{where}.methods".lstrip("."))),
         seeds, timing, "" if is_top else str(data.get("description", "")),
     )
@@ -321,8 +345,9 @@ def parse_document(data: dict[str, Any], source: str, quick: bool, check: bool
                    ) -> ExperimentSpec:
     """Validate a TOML document into an `ExperimentSpec` (its quick variant with `quick`).
 
-    `check` also validates method names and their config fields against the registry
-    (generator kinds and options are always checked).
+    `check` also validates method names and their config fields against the registry, and
+    that the data sets `resimulate` kinds need are present (generator kinds and options are
+    always checked).
     """
     ctx = _Ctx(source or "<config>")
     ctx.check_keys(data, TOP_KEYS, "top level")

@@ -24,9 +24,10 @@ n = 500
 sweep = { noise_t = [0.01, 0.05] }    # cartesian over keys: "manhattan/noise_t=0.05"
 optimum = true                    # also f* = best-known optimum (several LM runs; cached)
 
-[[graphs]]                        # a real file, read from the data directory (or absolute)
+[[graphs]]                        # a real file: a bare name is read from the data directory
 label = "intel"                   # default: the file's stem
-file = "intel.g2o"                # optimum defaults to true for files
+file = "intel.g2o"                # ("./intel.g2o", "maps/x.g2o", "/abs/x.g2o": as given);
+                                  # optimum defaults to true for files
 optional = true                   # a missing file skips this graph instead of an error
 
 [[methods]]
@@ -42,9 +43,12 @@ name = "c1"                       # description, seeds, timing, optimum, quick, 
 
 Validation happens before anything runs: an unknown key anywhere, an unknown method, generator
 kind, generator option or method config field (or a value the field's type refuses), a
-duplicate label, an empty or repeated seed list, an empty sweep list: each an `InputError` naming
-the key and the file. Several sweep keys expand as a cartesian product in the order written,
-labelled "base/k1=v1,k2=v2" (floats as Python writes them: 30.0, 1e-06).
+duplicate label, an empty or repeated seed list or a seed that is not an integer in
+[0, 2**63), a graph too large for this machine's memory, a `resimulate:NAME` kind whose data set
+file is missing, an empty sweep list: each an `InputError` naming the key and the file. A config
+file larger than `MAX_CONFIG_BYTES` is refused before it is read. Several sweep keys expand as
+a cartesian product in the order written, labelled "base/k1=v1,k2=v2" (floats as Python writes
+them: 30.0, 1e-06).
 
 The quick variant: a part's own `[parts.quick]` is merged over the top-level `[quick]` (key by
 key; `graph_options` and `sweep` entry by entry). A label or sweep key it names must exist
@@ -86,6 +90,9 @@ SECTIONS = ("reproduce", "ablate-thresholds", "ablate-gps-triangles", "knobs", "
 DEFAULT_PART = "main"
 """The `part` of every trial of a config without [[parts]]."""
 
+MAX_CONFIG_BYTES = 1 << 20
+"""The largest experiment TOML read (1 MiB; the shipped configs are a few kB)."""
+
 
 @dataclass(frozen=True)
 class GraphSpec:
@@ -98,7 +105,7 @@ class GraphSpec:
     kind: str | None = None
     """Generator kind (manhattan, intel, resimulate:intel, ...); None for a file."""
     file: str | None = None
-    """Real graph file, relative to the data directory or absolute."""
+    """Real graph file: a bare name in the data directory, any other path as given."""
     options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     """Generator options (typed as the generator's fields), swept values included."""
     optimum: bool = False
@@ -243,23 +250,38 @@ def parse_spec(data: dict[str, Any], source: str = "", quick: bool = False,
                check: bool = True) -> ExperimentSpec:
     """Validate a TOML document into an `ExperimentSpec` (its quick variant with `quick`).
 
-    `check` also validates method names and their config fields against the registry
-    (generator kinds and options are always checked).
+    `check` also validates method names and their config fields against the registry, and
+    that the data sets `resimulate` kinds need are present (generator kinds and options are
+    always checked).
     """
     from experiments._spec_parse import parse_document
 
     return parse_document(data, source, quick, check)
 
 
-def load_spec(path: str | Path, quick: bool = False, check: bool = True) -> ExperimentSpec:
-    """Read and validate an experiment TOML (its quick variant with `quick`)."""
+def read_config_text(path: str | Path) -> str:
+    """The text of a config file: at most `MAX_CONFIG_BYTES` read, UTF-8."""
     p = Path(path)
     if not p.exists():
         raise InputError("no such file", source=str(path))
+    with open(p, "rb") as fh:
+        raw = fh.read(MAX_CONFIG_BYTES + 1)
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise InputError(f"larger than {MAX_CONFIG_BYTES} bytes (1 MiB): not an experiment "
+                         "config", source=str(path))
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError("not valid UTF-8", source=str(path)) from None
+
+
+def load_spec(path: str | Path, quick: bool = False, check: bool = True) -> ExperimentSpec:
+    """Read and validate an experiment TOML (its quick variant with `quick`)."""
+    text = read_config_text(path)
+    try:
+        data = tomllib.loads(text)
+        return parse_spec(data, str(path), quick=quick, check=check)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"invalid TOML: {err}", source=str(path)) from None
-    return parse_spec(data, str(path), quick=quick, check=check)
+    except RecursionError:  # the parsers recurse once per level of nesting
+        raise InputError("arrays or tables nested too deeply", source=str(path)) from None

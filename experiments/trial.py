@@ -10,7 +10,9 @@ Accuracy comes from `linslam.metrics`: against the truth for generated graphs
 `optimum`, against the best-known optimum (`linslam.optimum.best_known_optimum`, cached on disk;
 `accuracy_against_optimum`: f, f*, f/f*, ...). The headline `ate_rmse` is against the truth when
 there is one (`reference = "truth"`), else against the optimum (`reference = "optimum"`); with
-both, the optimum's trajectory metrics are the `opt_` columns.
+both, the optimum's trajectory metrics are the `opt_` columns. The optimum's caveats (an
+unusable cache entry, an estimate below the cached f*, which makes it recompute the optimum with
+LM from that estimate as one more start) are `linslam: warning:` lines on stderr.
 """
 
 from __future__ import annotations
@@ -44,13 +46,20 @@ metrics become `opt_<key>` columns beside the truth's."""
 
 
 def resolve_file(name: str) -> Path:
-    """A real graph file: absolute, or relative to the data directory."""
-    p = Path(name)
-    if p.is_absolute() or p.exists():
-        return p
+    """A real graph file: a bare name (no folder, "intel.g2o") in the data directory only, so a
+    file of that name in the current folder never shadows the data set; any other path
+    ("./intel.g2o", "maps/intel.g2o", absolute) as given."""
+    # the text, not the Path: Path("./intel.g2o") forgets the "./" that makes it explicit
+    if "/" in name or os.sep in name:
+        return Path(name).expanduser()
     from datasets.registry import data_dir
 
     return Path(data_dir()) / name
+
+
+def warn_on_stderr(message: str) -> None:
+    """One `linslam: warning:` line on stderr (from whichever process runs the trial)."""
+    print("linslam: warning: " + " ".join(message.split()), file=sys.stderr, flush=True)
 
 
 def build_graph(spec: GraphSpec, seed: int) -> PoseGraph:
@@ -147,7 +156,9 @@ def _accuracy(graph: PoseGraph, poses: np.ndarray, trial: Trial,
         from linslam.optimum import best_known_optimum
 
         cache: Any = optimum_cache if optimum_cache else None
-        optimum = best_known_optimum(graph, cache_dir=cache)
+        optimum = best_known_optimum(graph, cache_dir=cache, estimate=poses,
+                                     estimate_name=f"estimate of {trial.method.label}",
+                                     warn=warn_on_stderr)
         acc = accuracy_against_optimum(poses, graph, optimum)
         for k, v in acc.items():
             key = k if graph.truth is None or k in SHARED_OPTIMUM_KEYS else f"opt_{k}"

@@ -68,10 +68,18 @@ def _parse(text: str, tp: Any, key: str) -> Any:
     raise InputError(f"--set {key}: field of type {tp} cannot be set from the command line")
 
 
+_FIELD_TYPES: dict[type, dict[str, Any]] = {}
+
+
 def field_types(config_type: type) -> dict[str, Any]:
-    """Resolved type annotations of a dataclass's fields."""
-    hints = typing.get_type_hints(config_type)
-    return {f.name: hints[f.name] for f in dataclasses.fields(config_type) if f.init}
+    """Resolved type annotations of a dataclass's fields, resolved once per type (a sweep asks
+    for them once per variant; callers must not modify the dict)."""
+    types = _FIELD_TYPES.get(config_type)
+    if types is None:
+        hints = typing.get_type_hints(config_type)
+        types = {f.name: hints[f.name] for f in dataclasses.fields(config_type) if f.init}
+        _FIELD_TYPES[config_type] = types
+    return types
 
 
 def apply_overrides(config: C, overrides: Mapping[str, str]) -> C:

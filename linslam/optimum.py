@@ -16,22 +16,32 @@ or a truth: those are removed before any start runs (the vertex poses are not a 
 graph read from OUT.g2o with an estimate as its vertices has the same optimum as its source.
 The poses are returned in one gauge: the anchor pose at the origin.
 
-Results are cached on disk, keyed by that content hash, the GTSAM version and the config: in
-`cache_dir` if given, else `$LINSLAM_CACHE/optima`, else `$XDG_CACHE_HOME/linslam/optima`, else
-`~/.cache/linslam/optima`. An entry is a JSON file (the record) and a g2o file (the poses as
-vertices), both written atomically, no pickle. An entry is trusted only when its keys match and
-the cost of its poses recomputed on the graph equals its f*; anything else is recomputed.
+Results are cached on disk, keyed by that content hash, the GTSAM version, the version of the
+code that computes the optimum (`code_version`: a hash of its source files, so an entry written
+by other code is never read) and the config: in `cache_dir` if given, else
+`$LINSLAM_CACHE/optima`, else `$XDG_CACHE_HOME/linslam/optima`, else `~/.cache/linslam/optima`.
+An entry is a JSON file (the record) and a g2o file (the poses as vertices), both written
+atomically, no pickle. An entry is trusted only when its keys match and the cost of its poses
+recomputed on the graph equals its f*; anything else is recomputed (with a warning).
+
+A self-consistent entry can still be wrong (written by hand, or by a start that stopped early):
+`best_known_optimum(..., estimate=poses)` checks the estimate being measured against it, and an
+estimate whose cost is below f* beyond round-off (`BELOW_OPTIMUM_TOLERANCE`) is flagged (a
+warning) and the optimum recomputed with LM from that estimate as one more start, named in the
+record, which replaces the entry.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import json
 import math
 import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -56,7 +66,25 @@ LM_METHOD = "gtsam-lm"
 #: starts that are constructions from the measurements, not registered back-ends
 CONSTRUCTED_STARTS = ("spanning-tree", "odometry", "bfs-tree")
 #: the version of the cache entry layout; bump it when the JSON record changes meaning
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
+#: modules whose source decides the optimum (objective, starts, LM): `code_version` hashes them
+OPTIMUM_MODULES = ("linslam.optimum", "linslam.cost", "linslam.spanning",
+                   "baselines.gtsam_graph", "baselines.gtsam_optim")
+#: an estimate whose cost is below f* by more than this fraction of f* is not round-off:
+#: the cached f* is not the best-known optimum
+BELOW_OPTIMUM_TOLERANCE = 1e-9
+
+Warn = Callable[[str], None]
+"""warn(message): how a caveat about the cache or the optimum reaches the user."""
+
+
+class OptimumCacheWarning(UserWarning):
+    """An unusable or unwritable cache entry, or an estimate below the cached f*."""
+
+
+def python_warning(message: str) -> None:
+    """The default `Warn`: an `OptimumCacheWarning` through Python's `warnings`."""
+    warnings.warn(message, OptimumCacheWarning, stacklevel=4)  # best_known_optimum's caller
 
 
 @dataclass(frozen=True)
@@ -148,6 +176,8 @@ class BestKnownOptimum:
     """Content hash of the graph (see the module docstring)."""
     gtsam_version: str
     """Version of the installed GTSAM that computed it."""
+    code_version: str = ""
+    """`code_version()` of the code that computed it."""
     start_errors: dict[str, str] = field(default_factory=dict)
     """Starts that failed (their back-end or LM raised or gave non-finite poses): the message."""
     start_status: dict[str, str] = field(default_factory=dict)
@@ -190,6 +220,19 @@ def gtsam_version() -> str:
         return "none"
 
 
+@functools.cache
+def code_version() -> str:
+    """SHA-256 (first 16 hex digits) of the source of `OPTIMUM_MODULES`: changes whenever the
+    code that computes the optimum does (the package version does not)."""
+    h = hashlib.sha256(b"linslam-optimum-code-v1")
+    for name in OPTIMUM_MODULES:
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        h.update(name.encode() + b"\0")
+        h.update(Path(origin).read_bytes() if origin and os.path.isfile(origin) else b"missing")
+    return h.hexdigest()[:16]
+
+
 def default_cache_dir() -> Path:
     """`$LINSLAM_CACHE/optima`, else `$XDG_CACHE_HOME/linslam/optima`, else ~/.cache/..."""
     root = os.environ.get("LINSLAM_CACHE")
@@ -210,7 +253,7 @@ def cache_paths(
 ) -> tuple[Path, Path]:
     """(JSON record, g2o poses) of the graph's cache entry."""
     key = graph_hash(objective_graph(graph))[:32]
-    stem = f"{key}-{_config_hash(config)}-gtsam{gtsam_version()}"
+    stem = f"{key}-{_config_hash(config)}-gtsam{gtsam_version()}-code{code_version()}"
     folder = Path(cache_dir)
     return folder / f"{stem}.json", folder / f"{stem}.g2o"
 
@@ -306,7 +349,10 @@ class _Runs:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def _run_starts(graph: PoseGraph, config: OptimumConfig) -> _Runs:
+def _run_starts(
+    graph: PoseGraph, config: OptimumConfig, given: Mapping[str, FloatArray]
+) -> _Runs:
+    """LM from every start of `config.starts`, then from each of the `given` poses."""
     from linslam.methods import get_method
 
     for name in config.starts:
@@ -315,10 +361,11 @@ def _run_starts(graph: PoseGraph, config: OptimumConfig) -> _Runs:
     lm = _lm(graph, config)
     runs = _Runs()
     seen: list[tuple[FloatArray, str]] = []  # identical starts share one LM run
-    for name in config.starts:
+    for name in (*config.starts, *given):
         t0 = time.perf_counter()
         try:
-            poses0 = np.asarray(start_poses(graph, name), dtype=np.float64)
+            poses0 = np.asarray(given[name] if name in given else start_poses(graph, name),
+                                dtype=np.float64)
             if poses0.shape != (graph.n_poses, 3) or not np.all(np.isfinite(poses0)):
                 raise SolverError(f"{name} gave poses of shape {poses0.shape} or non-finite ones")
             twin = next((other for p, other in seen if np.array_equal(p, poses0)), None)
@@ -347,12 +394,24 @@ def _run_starts(graph: PoseGraph, config: OptimumConfig) -> _Runs:
     return runs
 
 
-def compute_optimum(graph: PoseGraph, config: OptimumConfig | None = None) -> BestKnownOptimum:
-    """The best-known optimum, computed now (no cache)."""
+def compute_optimum(
+    graph: PoseGraph,
+    config: OptimumConfig | None = None,
+    extra_starts: Mapping[str, FloatArray] | None = None,
+) -> BestKnownOptimum:
+    """The best-known optimum, computed now (no cache).
+
+    `extra_starts` are more starts (name: poses), run after `config.starts` (so ties go to
+    the configured ones); their names must differ from those.
+    """
     config = config or OptimumConfig()
+    given = dict(extra_starts or {})
+    clash = sorted(set(given) & set(config.starts))
+    if clash:
+        raise InputError(f"extra start {clash[0]!r} is also a configured start")
     graph = objective_graph(graph)
     require_connected(graph, "best-known optimum")
-    runs = _run_starts(graph, config)
+    runs = _run_starts(graph, config, given)
     if not runs.costs:
         detail = "; ".join(f"{k}: {v}" for k, v in runs.errors.items())
         raise SolverError(f"best-known optimum of {graph.name or 'the graph'}: every start "
@@ -376,6 +435,7 @@ def compute_optimum(graph: PoseGraph, config: OptimumConfig | None = None) -> Be
         extent=extent,
         graph_hash=graph_hash(graph),
         gtsam_version=gtsam_version(),
+        code_version=code_version(),
         start_errors=runs.errors,
         start_status=runs.status,
         start_iterations=runs.iterations,
@@ -397,6 +457,7 @@ def _record(opt: BestKnownOptimum, poses_file: str, poses_sha256: str) -> dict[s
         "format": CACHE_FORMAT,
         "graph_hash": opt.graph_hash,
         "gtsam_version": opt.gtsam_version,
+        "code_version": opt.code_version,
         "config": opt.config,
         "n_poses": int(opt.poses.shape[0]),
         "poses_file": poses_file,
@@ -444,13 +505,17 @@ def read_cache(
     the entry of this graph and config, or its poses do not give its f*."""
     from linslam.io import read_g2o
 
-    record = json.loads(json_path.read_text(encoding="utf-8"))
+    try:
+        record = json.loads(json_path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise ValueError("the record is nested too deeply to be one") from None
     if not isinstance(record, dict):
         raise ValueError("the record is not a JSON object")
     expected = {
         "format": CACHE_FORMAT,
         "graph_hash": graph_hash(graph),
         "gtsam_version": gtsam_version(),
+        "code_version": code_version(),
         "config": to_dict(config),
         "n_poses": graph.n_poses,
         "poses_file": g2o_path.name,
@@ -481,6 +546,7 @@ def read_cache(
         extent=float(record["extent"]),
         graph_hash=str(record["graph_hash"]),
         gtsam_version=str(record["gtsam_version"]),
+        code_version=str(record["code_version"]),
         start_errors={str(k): str(v) for k, v in record["start_errors"].items()},
         start_status={str(k): str(v) for k, v in record["start_status"].items()},
         start_iterations={str(k): int(v) for k, v in record["start_iterations"].items()},
@@ -500,32 +566,83 @@ def best_known_optimum(
     graph: PoseGraph,
     config: OptimumConfig | None = None,
     cache_dir: str | os.PathLike[str] | None | bool = None,
+    estimate: FloatArray | None = None,
+    estimate_name: str = "estimate",
+    warn: Warn = python_warning,
 ) -> BestKnownOptimum:
     """The best-known optimum of `graph`, from the disk cache when it holds it.
 
     `cache_dir=None` uses the user's cache folder (`default_cache_dir()`), a path that folder,
     `False` disables the cache. A missing or corrupt entry is computed and (re)written; an
-    unwritable cache folder only costs the caching (a warning).
+    unwritable cache folder only costs the caching. `estimate` (n, 3), the poses about to be
+    measured against the optimum: when its cost is below f* beyond round-off, the optimum is
+    recomputed with LM from it as one more start (`estimate_name`) and the entry replaced.
+    Each caveat is one message to `warn` (default: an `OptimumCacheWarning`).
     """
     config = config or OptimumConfig()
-    if cache_dir is False:
-        return compute_optimum(graph, config)
-    folder = default_cache_dir() if cache_dir is None or cache_dir is True else Path(cache_dir)
     objective = objective_graph(graph)
+    if cache_dir is False:
+        fresh = compute_optimum(objective, config)
+        return _beaten_by(objective, config, fresh, estimate, estimate_name, None, warn) or fresh
+    folder = default_cache_dir() if cache_dir is None or cache_dir is True else Path(cache_dir)
     json_path, g2o_path = cache_paths(objective, config, folder)
-    if json_path.exists():
-        try:
-            return read_cache(objective, config, json_path, g2o_path)
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, InputError) as err:
-            warnings.warn(
-                f"recomputing the best-known optimum: cache entry {json_path} is unusable "
-                f"({' '.join(str(err).split())})",
-                stacklevel=2,
-            )
-    opt = compute_optimum(objective, config)
+    opt = _cached(objective, config, json_path, g2o_path, warn)
+    if opt is None:
+        opt = compute_optimum(objective, config)
+        _store(opt, objective, json_path, g2o_path, warn)
+    better = _beaten_by(objective, config, opt, estimate, estimate_name, json_path, warn)
+    if better is None:
+        return opt
+    _store(better, objective, json_path, g2o_path, warn)
+    return better
+
+
+def _cached(
+    graph: PoseGraph, config: OptimumConfig, json_path: Path, g2o_path: Path, warn: Warn
+) -> BestKnownOptimum | None:
+    """The cache entry, or None when there is none or it is unusable (a warning)."""
+    if not json_path.exists():
+        return None
     try:
-        write_cache(opt, objective, json_path, g2o_path)
+        return read_cache(graph, config, json_path, g2o_path)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, InputError) as err:
+        warn(f"recomputing the best-known optimum: cache entry {json_path} is unusable "
+             f"({' '.join(str(err).split())})")
+        return None
+
+
+def _store(
+    opt: BestKnownOptimum, graph: PoseGraph, json_path: Path, g2o_path: Path, warn: Warn
+) -> None:
+    """Write the entry; a folder that refuses only costs the caching (a warning)."""
+    try:
+        write_cache(opt, graph, json_path, g2o_path)
     except (OSError, InputError) as err:  # atomic_write reports OS errors as InputError
-        warnings.warn(f"could not cache the best-known optimum in {folder}: {err}",
-                      stacklevel=2)
-    return opt
+        warn(f"could not cache the best-known optimum in {json_path.parent}: "
+             f"{' '.join(str(err).split())}")
+
+
+def _beaten_by(
+    graph: PoseGraph,
+    config: OptimumConfig,
+    opt: BestKnownOptimum,
+    estimate: FloatArray | None,
+    estimate_name: str,
+    json_path: Path | None,
+    warn: Warn,
+) -> BestKnownOptimum | None:
+    """The optimum recomputed with LM from `estimate` as one more start, when the estimate's
+    cost is below f* beyond round-off (a warning); None otherwise."""
+    if estimate is None:
+        return None
+    poses = np.asarray(estimate, dtype=np.float64)
+    if poses.shape != (graph.n_poses, 3) or not np.all(np.isfinite(poses)):
+        return None  # not a point of this graph: the caller's metrics say so
+    f = graph_cost(graph, poses)
+    if not f < opt.f_star - BELOW_OPTIMUM_TOLERANCE * abs(opt.f_star):
+        return None
+    name = estimate_name if estimate_name not in config.starts else f"estimate {estimate_name}"
+    where = f"cache entry {json_path}" if opt.from_cache and json_path else "LM from every start"
+    warn(f"{name} has cost {f:.10g}, below the best-known optimum f* = {opt.f_star:.10g} "
+         f"({where}): recomputing it with LM from {name} as one more start")
+    return compute_optimum(graph, config, {name: poses})

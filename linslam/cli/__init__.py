@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 
 from linslam.errors import InputError, SolverError
@@ -44,8 +45,25 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: object = None, line: str | None = None) -> None:
+    """Python warnings (from linslam or a library) as one `linslam: warning:` line."""
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()
+    print("linslam: warning: " + " ".join(str(message).split()), file=sys.stderr, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `linslam` console script."""
+    previous_show = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        return _main(argv)
+    finally:
+        warnings.showwarning = previous_show
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

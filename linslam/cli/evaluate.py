@@ -10,6 +10,9 @@ Measures an estimate (the vertices of EST.g2o) against
   f, f of the reference and their ratio.
 f values are GTSAM's `graph.error` of GRAPH's edges (`linslam.cost.graph_cost`), so `--graph` is
 needed for them and for `best`. `--json` prints one JSON object, non-finite values as null.
+An estimate whose cost is below the cached f* (beyond round-off) means the cache entry is not
+the optimum: one `linslam: warning:` line, and the optimum is recomputed with LM from the
+estimate as one more start (named `estimate EST.g2o`); cache caveats are warning lines too.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from linslam.cli._common import load_graph, print_json
+from linslam.cli._common import load_graph, print_json, warn
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.metrics import (
@@ -83,10 +86,14 @@ def _trajectory(poses: FloatArray, ref: FloatArray) -> dict[str, float]:
     }
 
 
-def _optimum_fields(graph: PoseGraph, poses: FloatArray, no_cache: bool) -> dict[str, Any]:
+def _optimum_fields(graph: PoseGraph, poses: FloatArray, no_cache: bool, source: str
+                    ) -> dict[str, Any]:
+    """The fields against GRAPH's best-known optimum of `poses`, the estimate read from
+    `source` (which names it as a start when it beats the cached optimum)."""
     from linslam.optimum import best_known_optimum
 
-    opt = best_known_optimum(graph, cache_dir=False if no_cache else None)
+    opt = best_known_optimum(graph, cache_dir=False if no_cache else None, estimate=poses,
+                             estimate_name=f"estimate {source}", warn=warn)
     acc = accuracy_against_optimum(poses, graph, opt)
     return {
         **acc,
@@ -118,7 +125,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     if best:
         assert graph is not None
         out["reference"] = "best"
-        out.update(_optimum_fields(graph, poses, args.no_cache))
+        out.update(_optimum_fields(graph, poses, args.no_cache, args.estimate))
         return out
     if args.truth:
         ids, ref = read_trajectory_csv(args.truth)
@@ -141,7 +148,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
             truth = accuracy_against_truth(poses, graph.replace(truth=ref))
             out.update(f=truth["f"], f_truth=truth["f_truth"],
                        f_ratio_truth=truth["f_ratio_truth"])
-            opt = _optimum_fields(graph, poses, args.no_cache)
+            opt = _optimum_fields(graph, poses, args.no_cache, args.estimate)
             out.update({k: opt[k] for k in ("f_star", "f_ratio", "optimum_start",
                                             "flat_optimum")})
             out["ate_rmse_vs_optimum"] = opt["ate_rmse"]

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from datasets.registry import data_dir
 from experiments.spec import load_spec, tomllib  # tomli before Python 3.11
 from linslam.methods import available_methods
 
@@ -21,6 +22,8 @@ CONFIGS = sorted((Path(__file__).resolve().parents[2] / "experiments" / "configs
 @pytest.mark.parametrize("quick", [False, True], ids=["full", "quick"])
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
 def test_config_parses(path, quick):
+    if "resimulate:" in path.read_text() and not (data_dir() / "manhattan.g2o").exists():
+        pytest.skip("needs the real data sets (resimulate kinds are checked at parse time)")
     if quick and not has_quick(path):
         pytest.skip(f"{path.name} has no [quick] table")
     spec = load_spec(path, quick=quick)

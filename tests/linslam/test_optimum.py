@@ -273,3 +273,58 @@ def test_bfs_tree_start_escapes_the_spanning_tree_trap(trap_optimum):
     opt = trap_optimum
     assert opt.start_costs["bfs-tree"] == pytest.approx(opt.f_star, rel=1e-9)
     assert opt.start == "bfs-tree"  # the first start (in config order) to reach it
+
+
+# ----- issue 20, item 5: the code's version in the key, an estimate below f* ---------------------
+
+
+def test_cache_key_and_record_name_the_code_version(small_graph, tmp_path):
+    json_path, _ = cache_paths(small_graph, CHEAP, tmp_path)
+    version = optimum_mod.code_version()
+    assert f"-code{version}" in json_path.name
+    assert len(version) == 16 and version == optimum_mod.code_version()
+    best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path)
+    assert json.loads(json_path.read_text())["code_version"] == version
+
+
+def test_entry_of_other_code_is_recomputed(small_graph, tmp_path):
+    best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path)
+    json_path, _ = cache_paths(small_graph, CHEAP, tmp_path)
+    record = json.loads(json_path.read_text())
+    record["code_version"] = "0" * 16
+    json_path.write_text(json.dumps(record))
+    with pytest.warns(optimum_mod.OptimumCacheWarning, match="code_version"):
+        assert not best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path).from_cache
+
+
+def test_estimate_below_f_star_recomputes_with_it_as_a_start(small_graph, tmp_path):
+    good = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path)
+    json_path, g2o_path = cache_paths(small_graph, CHEAP, tmp_path)
+    # a self-consistent but poisoned entry: a worse point with its own cost as f*
+    worse = good.poses + np.random.default_rng(0).normal(0, 0.2, good.poses.shape)
+    write_g2o(g2o_path, read_g2o(g2o_path), worse)
+    record = json.loads(json_path.read_text())
+    record.update(f_star=graph_cost(small_graph, worse),
+                  poses_sha256=optimum_mod.hashlib.sha256(g2o_path.read_bytes()).hexdigest())
+    json_path.write_text(json.dumps(record))
+    poisoned = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path)
+    assert poisoned.from_cache and poisoned.f_star > good.f_star  # trusted on its own
+    messages: list[str] = []
+    fixed = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path, estimate=good.poses,
+                               estimate_name="mine", warn=messages.append)
+    (message,) = messages
+    assert "mine has cost" in message and str(json_path) in message
+    assert fixed.f_star == pytest.approx(good.f_star, rel=1e-9) and "mine" in fixed.start_costs
+    again = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path, estimate=good.poses,
+                               warn=messages.append)
+    assert again.from_cache and len(messages) == 1  # the better optimum was stored
+
+
+def test_estimate_at_or_above_f_star_changes_nothing(small_graph, tmp_path):
+    good = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path)
+    messages: list[str] = []
+    same = best_known_optimum(small_graph, CHEAP, cache_dir=tmp_path,
+                              estimate=good.poses * (1 + 1e-12), warn=messages.append)
+    worse = best_known_optimum(small_graph, CHEAP, cache_dir=False,
+                               estimate=good.poses + 0.1, warn=messages.append)
+    assert messages == [] and same.from_cache and "estimate" not in worse.start_costs

@@ -25,6 +25,13 @@ back-end's axis length L = 1/s (s = 1: GTSAM as is). `translation_scale=none` pi
 that makes the chordal weighting match the information's: 2 I_tt / s^2 = I_thth with the
 medians of the translation (mean of the xx and yy entries) and rotation information.
 
+The estimate depends on the sigmas only through their ratios (the minimiser of a weighted
+least-squares cost does not change when every weight is multiplied by one factor), so the
+sigmas handed to GTSAM are divided by the geometric midpoint of the smallest and the largest:
+information of 1e300 or 1e-300, whose 1/sigma^2 GTSAM cannot form, gives the same estimate as
+information of 1 (`diagnostics["sigma_min"]`/`["sigma_max"]` keep the edges' own sigmas).
+Only sigmas spanning a ratio of more than `MAX_SIGMA_RATIO` are refused.
+
 The result depends on the ordering (its last key is the gauge of the relaxation, which is only
 invariant to rigid motions), so the ordering is part of the config. A prior on `graph.anchor`
 left-aligns the result (it does not enter the relaxation). GPS fixes are not used.
@@ -52,6 +59,10 @@ from linslam.errors import SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import FloatArray
+
+MAX_SIGMA_RATIO = 1e150
+"""Largest ratio of the largest to the smallest edge sigma: the weights 1/sigma^2 around their
+midpoint then stay within 1e-150..1e150, far from overflow and underflow."""
 
 
 @dataclass(frozen=True)
@@ -87,21 +98,55 @@ def scaled_information(information: FloatArray, scale: float) -> FloatArray:
 
 
 def isotropic_sigmas(information: FloatArray, rule: str) -> FloatArray:
-    """One sigma per edge, shape (m,), by `rule` (see the module docstring)."""
-    if rule == "geometric":
-        return np.linalg.det(information) ** (-1.0 / 6.0)
-    if rule == "trace":
-        return np.sqrt(3.0 / np.trace(information, axis1=1, axis2=2))
+    """One sigma per edge, shape (m,), by `rule` (see the module docstring).
+
+    Each matrix is divided by its largest entry first (and the sigma scaled back), so that
+    information near the limits of a double (1e300, 1e-300) gives a finite sigma: its
+    determinant or trace alone would overflow or underflow.
+    """
     if rule == "unit":
         return np.ones(len(information))
-    raise ValueError(f"unknown sigma rule {rule!r}")
+    if rule not in ("geometric", "trace"):
+        raise ValueError(f"unknown sigma rule {rule!r}")
+    if len(information) == 0:
+        return np.zeros(0)
+    peak = np.abs(information).reshape(len(information), -1).max(axis=1)
+    unit = information / peak[:, None, None]
+    if rule == "geometric":
+        spread = np.linalg.det(unit) ** (-1.0 / 6.0)
+    else:
+        spread = np.sqrt(3.0 / np.trace(unit, axis1=1, axis2=2))
+    return np.asarray(spread / np.sqrt(peak), dtype=np.float64)
+
+
+def relative_sigmas(graph: PoseGraph, sigma: FloatArray) -> FloatArray:
+    """`sigma` divided by the geometric midpoint of its extremes (the estimate is the same,
+    see the module docstring); `SolverInputError` naming the two edges when they span more
+    than `MAX_SIGMA_RATIO`."""
+    lo, hi = int(np.argmin(sigma)), int(np.argmax(sigma))
+    ratio = sigma[hi] / sigma[lo]
+    if not ratio <= MAX_SIGMA_RATIO:
+        raise SolverInputError(
+            f"fastsync: the isotropic sigmas of {edge_name(graph, lo)} ({sigma[lo]:.3g}) and "
+            f"{edge_name(graph, hi)} ({sigma[hi]:.3g}) differ by a factor {ratio:.3g} > "
+            f"{MAX_SIGMA_RATIO:.0e}: their weights cannot be represented together"
+        )
+    return np.asarray(sigma / (np.sqrt(sigma[lo]) * np.sqrt(sigma[hi])), dtype=np.float64)
+
+
+def edge_name(graph: PoseGraph, e: int) -> str:
+    """`edge a-b (line N)` by the file's vertex ids (the line when the graph came from a file)."""
+    ids, lines = graph.ids, graph.edge_lines()
+    where = f" (line {lines[e]})" if lines is not None else ""
+    return f"edge {ids[graph.i[e]]}-{ids[graph.j[e]]}{where}"
 
 
 def fastsync_poses(graph: PoseGraph, config: FastSyncConfig) -> tuple[FloatArray, dict[str, Any]]:
     """FAST-Sync's poses (n, 3) in the graph's units, and diagnostics."""
     require_connected(graph, "fastsync")
-    if graph.n_edges == 0:
-        raise SolverInputError("fastsync: the graph has no edges")
+    if graph.n_edges == 0:  # connected: one pose, which the anchor prior puts where it is held
+        return anchor_pose(graph)[None, :], {"translation_scale": 1.0, "build_s": 0.0,
+                                              "fastsync_s": 0.0}
     t0 = time.perf_counter()
     scale = config.translation_scale
     if scale is None:
@@ -114,7 +159,8 @@ def fastsync_poses(graph: PoseGraph, config: FastSyncConfig) -> tuple[FloatArray
     pose_a = anchor_pose(graph)
     pose_a[:2] *= scale
     prior = AnchorPrior(graph.anchor, pose_a, config.prior_sigma)
-    fg, _ = build_factor_graph(graph, isotropic_models(sigma), prior, measurement=meas)
+    models = isotropic_models(relative_sigmas(graph, sigma))
+    fg, _ = build_factor_graph(graph, models, prior, measurement=meas)
     t1 = time.perf_counter()
     ordering = getattr(gtsam.Ordering.OrderingType, config.ordering)
     try:

@@ -25,13 +25,13 @@ from datasets.assemble import FloatArray, streams
 from datasets.gps import GpsConfig, GpsError, attach_gps
 from datasets.intel_like import IntelConfig, generate_intel
 from datasets.manhattan import ManhattanConfig, generate_manhattan
-from datasets.noise import NoiseModel
+from datasets.noise import MAX_SPREAD, NoiseModel
 from datasets.outliers import OutlierConfig, OutlierPolicy, inject_outliers
 from linslam import se2
 from linslam.config import check_fields, field_types
 from linslam.errors import InputError
 from linslam.geo import HANGZHOU
-from linslam.graph import EdgeKind, PoseGraph
+from linslam.graph import MAX_INFORMATION_CONDITION, EdgeKind, PoseGraph
 from linslam.spanning import spanning_tree_guess
 
 Kind = Literal["manhattan", "intel", "resimulate:intel", "resimulate:manhattan"]
@@ -39,6 +39,60 @@ KINDS: tuple[str, ...] = ("manhattan", "intel", "resimulate:intel", "resimulate:
 
 #: stream indices under SeedSequence(seed): 0-2 belong to the base generator
 _GPS_STREAM, _OUTLIER_STREAM = 3, 4
+
+#: (smallest, largest, unit, meaning) of the noise and GPS options that have a physical sense:
+#: a nanometre (nanoradian) to a kilometre of odometry noise per step, GPS from a micrometre to
+#: 100 km; outside them the draws overflow (1e308 raised OverflowError), underflow to a zero
+#: variance, or give information no back-end can weigh
+PHYSICAL_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "noise_t": (1e-9, 1e3, "m", "translation noise sigma"),
+    "noise_t_y": (1e-9, 1e3, "m", "lateral translation noise sigma"),
+    "noise_r": (1e-9, float(np.pi), "rad", "rotation noise sigma"),
+    "noise_dof": (1.0, 1e9, "", "Student-t degrees of freedom (1: Cauchy)"),
+    "noise_spread": (1.0, MAX_SPREAD, "", "per-edge sigma spread"),
+    "gps_sigma": (1e-6, 1e5, "m", "GPS error sigma"),
+    "gps_bias_sigma": (0.0, 1e5, "m", "Gauss-Markov bias sigma"),
+    "gps_multipath_m": (0.0, 1e5, "m", "multipath offset"),
+    "gps_tau": (1e-3, 1e9, "s", "Gauss-Markov time constant"),
+    "keyframe_hz": (1e-6, 1e6, "Hz", "pose rate"),
+    "gps_rate_hz": (1e-9, 1e6, "Hz", "GPS rate"),
+}
+
+
+def option_name(field: str) -> str:
+    """The command-line spelling of a config field: noise_t -> --noise-t."""
+    return "--" + field.replace("_", "-")
+
+
+def check_physical_ranges(config: object) -> None:
+    """Raise an `InputError` naming the first option outside its `PHYSICAL_RANGES` range."""
+    for name, (low, high, unit, meaning) in PHYSICAL_RANGES.items():
+        value = getattr(config, name)
+        if value is not None and not low <= value <= high:
+            raise InputError(
+                f"{option_name(name)} {value!r} is out of range: the {meaning} must be within "
+                f"[{low:g}, {high:g}]{' ' + unit if unit else ''}"
+            )
+
+
+def check_conditioning(sigmas: tuple[float, float, float], spread: float) -> None:
+    """Refuse sigmas (x, y, theta) whose edges' information would be ill-conditioned.
+
+    An edge's covariance is D R D with D the sigmas (each scaled by a factor in [1/s, s]) and
+    R a correlation matrix whose x-y entry is at most 0.5 (s - 1)/s, so its condition number
+    is at most (max sigma / min sigma)^2 s^4 (1 + rho) / (1 - rho); the graph refuses
+    information at `MAX_INFORMATION_CONDITION`.
+    """
+    rho = 0.5 * (spread - 1.0) / spread
+    bound = (max(sigmas) / min(sigmas)) ** 2 * spread**4 * (1.0 + rho) / (1.0 - rho)
+    if not bound < MAX_INFORMATION_CONDITION:
+        sx, sy, sr = sigmas
+        raise InputError(
+            f"noise sigmas {sx!r} m (x), {sy!r} m (y), {sr!r} rad (theta) with --noise-spread "
+            f"{spread!r} give information matrices with condition number up to {bound:.3g} "
+            f">= {MAX_INFORMATION_CONDITION:.0e}: bring --noise-t, --noise-t-y and --noise-r "
+            "closer together (or lower --noise-spread)"
+        )
 
 
 @dataclass(frozen=True)
@@ -122,11 +176,14 @@ class GenerateConfig:
             )
         except ValueError as err:  # "noise_t must be ..." -> "--noise-t must be ..."
             name, _, rest = str(err).partition(" ")
-            raise InputError(f"--{name.replace('_', '-')} {rest}") from None
+            raise InputError(f"{option_name(name)} {rest}") from None
         if self.n is not None and self.n < 2:
             raise InputError(f"--n must be >= 2, got {self.n}")
         if self.noise_r is not None and self.noise_r > np.pi:
             raise InputError(f"--noise-r must be at most pi (radians), got {self.noise_r!r}")
+        if not (np.isfinite(self.noise_spread) and self.noise_spread >= 1):
+            raise InputError(f"--noise-spread must be >= 1, got {self.noise_spread!r}")
+        check_physical_ranges(self)
         if not (abs(self.gps_origin_lat) <= 90 and abs(self.gps_origin_lon) <= 180):
             raise InputError(f"gps origin ({self.gps_origin_lat!r}, {self.gps_origin_lon!r}) "
                              "is not a latitude in [-90, 90] and a longitude in [-180, 180]")
@@ -139,8 +196,6 @@ class GenerateConfig:
             )
         if self.lc_prob is not None and (self.kind != "manhattan" or not 0 <= self.lc_prob <= 1):
             raise InputError(f"lc_prob applies to manhattan only, in [0, 1]; got {self.lc_prob!r}")
-        if not (np.isfinite(self.noise_spread) and self.noise_spread >= 1):
-            raise InputError(f"--noise-spread must be >= 1, got {self.noise_spread!r}")
         if self.kind.startswith("resimulate:") and (
             self.noise_spread != 1 or self.noise_t_y is not None
         ):
@@ -235,15 +290,15 @@ def check_memory(config: GenerateConfig) -> None:
 
 
 def _noise(default: NoiseModel, config: GenerateConfig) -> NoiseModel:
-    sx, sy, sr = np.sqrt(np.diag(default.scale))
+    sx, sy, sr = (float(v) for v in np.sqrt(np.diag(default.scale)))
     t, ty = config.noise_t, config.noise_t_y
-    return NoiseModel.from_sigmas(
+    sigmas = (
         sx if t is None else t,
         ty if ty is not None else (sy if t is None else t),
         sr if config.noise_r is None else config.noise_r,
-        config.noise_dof,
-        config.noise_spread,
     )
+    check_conditioning(sigmas, config.noise_spread)
+    return NoiseModel.from_sigmas(*sigmas, config.noise_dof, config.noise_spread)
 
 
 def base_graph(config: GenerateConfig) -> PoseGraph:

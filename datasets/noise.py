@@ -37,6 +37,11 @@ from linslam import se2
 from linslam.errors import InputError
 from linslam.types import FloatArray
 
+MAX_SPREAD = 100.0
+"""Largest per-edge spread s: the sigmas of one edge then differ by up to s^2 = 1e4 and its
+information's condition number by up to s^4 = 1e8 (with equal configured sigmas), below the
+graph's limit of 1e12; far larger spreads overflow the drawn covariances."""
+
 
 def _check_spd(S: FloatArray, what: str) -> None:
     if S.shape[-2:] != (3, 3) or not np.all(np.isfinite(S)):
@@ -111,8 +116,8 @@ class NoiseModel:
         _check_spd(S, "noise covariance")
         if self.dof is not None and not (np.isfinite(self.dof) and self.dof > 0):
             raise InputError(f"Student-t dof must be > 0, got {self.dof!r}")
-        if not (np.isfinite(self.spread) and self.spread >= 1):
-            raise InputError(f"noise spread must be >= 1, got {self.spread!r}")
+        if not (np.isfinite(self.spread) and 1 <= self.spread <= MAX_SPREAD):
+            raise InputError(f"noise spread must be in [1, {MAX_SPREAD:g}], got {self.spread!r}")
         R = S / np.sqrt(np.outer(np.diag(S), np.diag(S)))
         if self.spread > 1 and abs(R[0, 1]) + 0.5 * (self.spread - 1) / self.spread >= 1:
             raise InputError("noise spread: the configured x-y correlation leaves no room")
@@ -128,10 +133,16 @@ class NoiseModel:
         spread: float = 1.0,
     ) -> NoiseModel:
         """Independent errors with standard deviations (for Student-t: scales) per component."""
+        d = []
         for name, s in (("sigma_x", sigma_x), ("sigma_y", sigma_y), ("sigma_theta", sigma_theta)):
             if not (np.isfinite(s) and s > 0):
                 raise InputError(f"noise {name} must be > 0, got {s!r}")
-        d = (float(sigma_x) ** 2, float(sigma_y) ** 2, float(sigma_theta) ** 2)
+            with np.errstate(over="ignore", under="ignore"):
+                variance = float(np.square(np.float64(s)))
+            if not (np.isfinite(variance) and variance > 0):
+                raise InputError(f"noise {name} {s!r}: its variance {variance!r} is not a "
+                                 "finite number > 0")
+            d.append(variance)
         cov = ((d[0], 0.0, 0.0), (0.0, d[1], 0.0), (0.0, 0.0, d[2]))
         return cls(cov, dof, spread)
 

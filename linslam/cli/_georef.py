@@ -16,6 +16,12 @@ Which planar estimate is georeferenced:
   back-ends that already estimate in that frame (GTSAM with GPS priors, the EKF) this is the
   identity at their optimum: the GPS terms' gradient with respect to a global translation and
   rotation vanishes there, which is exactly the condition of that fit.
+
+The rigid fit needs fixes at two distinct points at least (the similarity is only fitted to
+three or more, which `linslam.io.gps` refuses when they coincide): one point (a single fix, or
+fixes that all coincide) fixes the map's position but not its orientation, so the output is
+refused (`require_determined_fit`) instead of picking a heading or, for coincident fixes,
+collapsing every pose onto the fix.
 """
 
 from __future__ import annotations
@@ -28,9 +34,10 @@ import numpy as np
 from linslam.errors import InputError
 from linslam.estimate import Estimate
 from linslam.geo import LocalProjection, Projection, heading_degrees, projection_from_crs
-from linslam.graph import PoseGraph
+from linslam.graph import GpsFixes, PoseGraph
 from linslam.io._lines import format_rows, write_lines
 from linslam.io.atomic import atomic_write
+from linslam.io.gps import SAME_POINT_M
 from linslam.types import FloatArray
 
 LATLON_HEADER = ("id", "lat", "lon", "heading")
@@ -43,11 +50,29 @@ def print_gps_warnings(est: Estimate) -> None:
         print(f"linslam: warning: {est.method}: {warning}", file=sys.stderr)
 
 
-def georeferenced_poses(graph: PoseGraph, est: Estimate) -> tuple[FloatArray, Projection]:
-    """The estimate in a GPS planar frame and that frame (see the module docstring)."""
+def require_determined_fit(graph: PoseGraph, source: str | None = None) -> GpsFixes:
+    """The graph's GPS fixes, or an `InputError` (naming their file `source`) when they leave
+    the fit of an estimate to them undetermined: none, or all within `SAME_POINT_M` of one
+    point."""
     gps = graph.gps
     if gps is None or len(gps) == 0:
-        raise InputError("--latlon needs GPS fixes (--gps FIXES.csv)")
+        raise InputError("--latlon needs GPS fixes (--gps FIXES.csv)", source)
+    proj = LocalProjection.at_first_fix(gps.lat, gps.lon)
+    xy = gps.planar if gps.planar is not None else proj.to_planar(gps.lat, gps.lon)
+    spread = float(np.hypot(*(xy - xy[0]).T).max())
+    if spread < SAME_POINT_M:
+        what = ("one GPS fix fixes" if len(gps) == 1 else
+                f"all {len(gps)} GPS fixes lie within {SAME_POINT_M:g} m of one point: they fix")
+        raise InputError(
+            f"--latlon: {what} the map's position but not its orientation; the georeferenced "
+            "output needs fixes at two distinct points", source,
+        )
+    return gps
+
+
+def georeferenced_poses(graph: PoseGraph, est: Estimate) -> tuple[FloatArray, Projection]:
+    """The estimate in a GPS planar frame and that frame (see the module docstring)."""
+    gps = require_determined_fit(graph)
     diag = est.diagnostics
     if "poses_gps" in diag and "gps_frame" in diag:
         return np.asarray(diag["poses_gps"], dtype=np.float64), projection_from_crs(
@@ -58,6 +83,12 @@ def georeferenced_poses(graph: PoseGraph, est: Estimate) -> tuple[FloatArray, Pr
     proj = LocalProjection.at_first_fix(gps.lat, gps.lon)
     xy = gps.planar if gps.planar is not None else proj.to_planar(gps.lat, gps.lon)
     fixes = PlanarFixes(gps.node, xy[:, 0] + 1j * xy[:, 1], gps.sigma_m, gps.lat, gps.lon, proj)
+    fixed_at = est.poses[gps.node, :2]
+    if float(np.hypot(*(fixed_at - fixed_at[0]).T).max()) < SAME_POINT_M:
+        raise InputError(
+            f"--latlon: the {est.method} estimate puts all {len(gps)} poses with GPS fixes within "
+            f"{SAME_POINT_M:g} m of one point: the fixes cannot orient it"
+        )
     a, b = similarity_to_fixes(est.poses[:, 0] + 1j * est.poses[:, 1], fixes, rigid=True)
     return apply_similarity(est.poses, a, b), proj
 

@@ -22,7 +22,7 @@ from linslam.cli._common import (
     load_graph,
     print_json,
 )
-from linslam.cli._georef import print_gps_warnings, write_latlon
+from linslam.cli._georef import print_gps_warnings, require_determined_fit, write_latlon
 from linslam.config import parse_set_args
 from linslam.cost import graph_cost
 from linslam.errors import InputError, SolverError
@@ -161,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--latlon needs --gps FIXES.csv and -o OUT.csv")
     paths = output_paths(args.output)
     graph = read_inputs(args)
+    if args.latlon:  # before the solve: the fixes alone say whether they can georeference it
+        require_determined_fit(graph, args.gps)
     est = solve_quietly(method, graph, config)
     print_gps_warnings(est)
     with np.errstate(all="ignore"):  # a failed estimate's cost may overflow: reported below

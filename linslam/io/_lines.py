@@ -5,11 +5,19 @@ time (with a bound on the line length, so a file without newlines cannot be slur
 decodes each line as strict UTF-8 and numbers it, so every problem can be reported as an
 `InputError` with the path and the 1-based line. Writers format floats with `repr`, which
 Python guarantees to read back as the identical double.
+
+Numbers are read as a C program in the C locale reads them (g2o's `operator>>`, `strtod`):
+fields are separated by ASCII whitespace only, digits are ASCII, and a number is the decimal
+or exponent form (`-1`, `.5`, `2.`, `1e-3`). Python's `float` and `int` accept more
+(`1_0`, Arabic-Indic or full-width digits, Unicode spaces around the text, `\x1c`..`\x1f` as
+separators); those are refused here. `inf` and `nan` still parse, so that the readers refuse
+them as non-finite values with their own message.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
@@ -25,6 +33,19 @@ MAX_LINE_BYTES = 1 << 20
 
 _SHOWN = 40
 """Longest piece of a bad field quoted in a message."""
+
+C_WHITESPACE = " \t\n\r\v\f"
+"""What C's `isspace` calls whitespace in the C locale: the only field separators."""
+
+_C_SPACE_RUN = re.compile(r"[ \t\n\r\v\f]+")
+
+_NUMBER_CHARACTERS = re.compile(r"[0-9A-Za-z+\-.]*")
+"""The characters a C-locale number can hold (letters for the exponent and inf/nan): text made
+of these alone is read by `float` exactly as `strtod` reads it (Python has no hex floats)."""
+
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+
+_NUMBER_HINT = "numbers are ASCII decimal or exponent forms, as in the C locale"
 
 
 def source_name(path: PathLike) -> str:
@@ -78,12 +99,35 @@ def numbered_lines(path: PathLike) -> Iterator[tuple[int, str]]:
             raise InputError("empty file", source, 1)
 
 
+def split_fields(text: str) -> list[str]:
+    """The fields of a line separated by C-locale whitespace (`C_WHITESPACE`).
+
+    `str.split()` also splits at Unicode spaces and at the ASCII separators 0x1c-0x1f; a line
+    holding any of those takes the slower exact path, so they stay inside a field (and make it
+    an error where a number or a tag is expected)."""
+    if (text.isascii() and "\x1c" not in text and "\x1d" not in text
+            and "\x1e" not in text and "\x1f" not in text):
+        return text.split()
+    return [f for f in _C_SPACE_RUN.split(text) if f]
+
+
 def records(path: PathLike) -> Iterator[tuple[int, list[str]]]:
     """Yield (line number, whitespace-separated fields), skipping blank and `#` lines."""
     for number, text in numbered_lines(path):
-        fields = text.split()
+        fields = split_fields(text)
         if fields and not fields[0].startswith("#"):
             yield number, fields
+
+
+def is_number_text(text: str) -> bool:
+    """Whether `text` is one number as C's `strtod` reads it in the C locale (inf/nan too)."""
+    if _NUMBER_CHARACTERS.fullmatch(text) is None:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def parse_floats(
@@ -91,27 +135,33 @@ def parse_floats(
 ) -> list[float]:
     """Every field as a float, or an `InputError` naming the first non-numeric field.
 
-    `first` is the position of `fields[0]` on its line, for the message.
+    `first` is the position of `fields[0]` on its line, for the message. Only C-locale
+    number text is accepted (see the module docstring).
     """
-    try:
-        return [float(f) for f in fields]
-    except ValueError:
-        for k, f in enumerate(fields):
-            try:
-                float(f)
-            except ValueError:
-                raise InputError(
-                    f"non-numeric field {shown(f)} (field {first + k} of {what})", source, line
-                ) from None
-        raise  # pragma: no cover - some field failed above
+    # fast path: one character check for the whole line, then Python's float
+    if _NUMBER_CHARACTERS.fullmatch("".join(fields)) is not None:
+        try:
+            return [float(f) for f in fields]
+        except ValueError:
+            pass
+    for k, f in enumerate(fields):
+        if not is_number_text(f):
+            raise InputError(
+                f"non-numeric field {shown(f)} (field {first + k} of {what}; {_NUMBER_HINT})",
+                source, line,
+            )
+    raise AssertionError("unreachable: some field is not a number")  # pragma: no cover
 
 
 def parse_int(text: str, what: str, source: str, line: int) -> int:
-    """An integer id that fits in int64, or an `InputError` quoting the text."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise InputError(f"{what} {shown(text)} is not an integer", source, line) from None
+    """An integer id that fits in int64 (ASCII digits with an optional sign, as C's `strtol`
+    reads them), or an `InputError` quoting the text."""
+    if len(text) <= 18 and text.isascii() and text.isdigit():  # the common case, fast
+        return int(text)
+    if _INTEGER.fullmatch(text) is None:
+        raise InputError(f"{what} {shown(text)} is not an integer", source, line)
+    # more than 19 significant digits cannot fit in int64 (and int() refuses 4300 digits)
+    value = int(text) if len(text.lstrip("+-").lstrip("0")) <= 19 else 1 << 63
     if not -(1 << 63) <= value < (1 << 63):
         raise InputError(f"{what} {shown(text)} is out of range", source, line)
     return value
@@ -176,16 +226,17 @@ def csv_rows(path: PathLike, header: Sequence[str]) -> Iterator[tuple[int, list[
     """Yield (line number, fields) of a simple comma-separated file with a fixed header.
 
     The first non-blank line must be the header; blank and `#` lines are skipped; every row
-    must have as many fields as the header. Fields are stripped of surrounding spaces.
+    must have as many fields as the header. Fields are stripped of surrounding C-locale
+    whitespace (`C_WHITESPACE`; other spaces stay and make a number field an error).
     """
     source = source_name(path)
     expected = ",".join(header)
     seen_header = False
     for number, text in numbered_lines(path):
-        stripped = text.strip()
+        stripped = text.strip(C_WHITESPACE)
         if not stripped or stripped.startswith("#"):
             continue
-        fields = [f.strip() for f in stripped.split(",")]
+        fields = [f.strip(C_WHITESPACE) for f in stripped.split(",")]
         if not seen_header:
             if [f.lower() for f in fields] != list(header):
                 raise InputError(

@@ -5,8 +5,10 @@ graph file (map them with the graph's `ids` to build `GpsFixes`). The round trip
 
 `gps_fixes_from_csv(graph, path)` is what `linslam solve --gps` reads: the fixes mapped to
 poses (an id that names no pose is an error at its line) and projected to the planar frame of
-the first fix (`linslam.geo.LocalProjection`), with two rules:
+the first fix (`linslam.geo.LocalProjection`), with three rules:
 
+- a sigma_m outside `SIGMA_RANGE_M` is refused at its line (the file format itself takes any
+  positive sigma, but a weight 1/sigma^2 near the limits of a double cannot be used);
 - several fixes for one pose are averaged: inverse-variance weights (the maximum-likelihood
   position for independent errors, as two GPS priors on one pose would give), the mean taken
   on the unit sphere so that it is right across the antimeridian, sigma = (sum 1/sigma^2)^-1/2;
@@ -39,6 +41,11 @@ GPS_HEADER = ("node", "lat", "lon", "sigma_m")
 #: fixes closer than this (metres, geodesic) to the first one count as one point
 SAME_POINT_M = 1e-3
 
+#: accepted sigma_m, metres: the weight 1/sigma^2 stays within 1e-200..1e200, which leaves the
+#: back-ends 1e100 of headroom to multiply it by squared residuals (Earth-sized distances are
+#: below 1e15 m^2); past it the weight overflows to inf or underflows to 0
+SIGMA_RANGE_M = (1e-100, 1e100)
+
 
 @dataclass(frozen=True)
 class GpsRecords:
@@ -65,13 +72,15 @@ def read_gps_records(path: PathLike) -> GpsRecords:
     source = source_name(path)
     nodes, rows, lines_arr = id_value_rows(path, GPS_HEADER, "the GPS fix")
     lat, lon, sigma = rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
-    for bad, what in (
-        (np.abs(lat) > 90, "latitude outside [-90, 90]"),
-        (np.abs(lon) > 180, "longitude outside [-180, 180]"),
-        (~(sigma > 0), "sigma_m must be > 0"),
+    for values, bad, what in (
+        (lat, np.abs(lat) > 90, "latitude outside [-90, 90] (got {})"),
+        (lon, np.abs(lon) > 180, "longitude outside [-180, 180] (got {})"),
+        (sigma, ~(sigma > 0), "sigma_m must be > 0 (got {})"),
     ):
         if bad.any():
-            raise InputError(what, source, int(lines_arr[np.flatnonzero(bad)[0]]))
+            row = int(np.flatnonzero(bad)[0])
+            raise InputError(what.format(repr(float(values[row]))), source,
+                             int(lines_arr[row]))
     return GpsRecords(nodes, lat, lon, sigma, lines_arr)
 
 
@@ -95,6 +104,15 @@ def gps_fixes_from_csv(graph: PoseGraph, path: PathLike) -> tuple[GpsFixes, list
     rec = read_gps_records(path)
     if len(rec.ids) == 0:
         raise InputError("no GPS fixes", source)
+    low, high = SIGMA_RANGE_M
+    unusable = (rec.sigma_m < low) | (rec.sigma_m > high)
+    if unusable.any():
+        row = int(np.flatnonzero(unusable)[0])
+        raise InputError(
+            f"sigma_m {float(rec.sigma_m[row])!r} is outside [{low:g}, {high:g}] m: its weight "
+            "1/sigma_m^2 (times the squared residuals the back-ends weigh) would overflow or "
+            "underflow", source, int(rec.lines[row]),
+        )
     known = graph.ids
     order = np.argsort(known)
     pos = np.clip(np.searchsorted(known[order], rec.ids), 0, len(known) - 1)
@@ -113,7 +131,7 @@ def gps_fixes_from_csv(graph: PoseGraph, path: PathLike) -> tuple[GpsFixes, list
         rank[np.argsort(first, kind="stable")] = np.arange(len(uniq))
         group = rank[group]
         k = len(uniq)
-        w = 1.0 / sigma**2
+        w = 1.0 / sigma**2  # finite and > 0 in SIGMA_RANGE_M
         lat, lon = _average_on_sphere(group, k, lat, lon, w)
         sigma = 1.0 / np.sqrt(np.bincount(group, w, k))
         node = node[np.sort(first)]

@@ -61,7 +61,7 @@ from linslam.linear.gps import (
     similarity_to_fixes,
     weight_calibration,
 )
-from linslam.linear.refinement import refine_estimate
+from linslam.linear.refinement import Refined, refine_estimate
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
 from linslam.linear.sparse_solve import (
@@ -393,7 +393,10 @@ def finish_linear(
     message = f"rho = {rho:.6g} ({scale_message})"
     if gps is not None:
         message += "; " + gps.summary()
-    refined = refine_estimate(graph, config, theta, positions, anchor, fixed_anchor, rows)
+    if graph.n_edges == 0:  # one pose (a connected graph with no edge): nothing to refine
+        refined = Refined(se2.from_heading(positions, theta), None, 0, "")
+    else:
+        refined = refine_estimate(graph, config, theta, positions, anchor, fixed_anchor, rows)
     # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
     # None: evaluating it is the harness's scoring, not part of the method or its time)
     poses, cost, iterations = refined.poses, refined.cost, refined.iterations

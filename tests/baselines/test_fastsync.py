@@ -155,3 +155,43 @@ def test_disconnected_graph_is_refused():
         solve_fastsync(graph)
     with pytest.raises(ValueError, match="translation_scale must be a finite number > 0"):
         FastSyncConfig(translation_scale=-1.0)
+
+
+@pytest.mark.parametrize("rule", ["geometric", "trace"])
+@pytest.mark.parametrize("factor", [2.0**-900, 1e-300, 1e300, 2.0**900])
+def test_information_near_the_limits_gives_the_same_estimate(rule, factor):
+    # only the ratios of the sigmas matter: a power of two changes no bit, other factors
+    # only round-off
+    graph = noisy_graph(n=8, n_loops=6, seed=2, sigma=0.1)
+    cfg = FastSyncConfig(sigma_rule=rule)
+    plain = solve_fastsync(graph, cfg)
+    scaled = solve_fastsync(graph.replace(information=graph.information * factor), cfg)
+    assert pose_diff(scaled.poses, plain.poses) <= (0.0 if np.log2(factor) % 1 == 0 else 1e-12)
+    np.testing.assert_allclose(
+        scaled.diagnostics["sigma_min"], plain.diagnostics["sigma_min"] / np.sqrt(factor)
+    )
+
+
+def test_isotropic_sigmas_stay_finite_near_the_limits_of_a_double():
+    info = random_information(4, seed=6)
+    for factor in (1e-300, 1e300):
+        for rule in ("geometric", "trace"):
+            np.testing.assert_allclose(
+                isotropic_sigmas(info * factor, rule),
+                isotropic_sigmas(info, rule) / np.sqrt(factor), rtol=1e-12,
+            )
+
+
+def test_sigmas_no_double_can_weigh_together_are_refused():
+    graph = noisy_graph(n=8, n_loops=6, seed=2, sigma=0.1)
+    info = graph.information.copy()
+    info[0] *= 1e-300
+    info[1:] *= 1e300
+    with pytest.raises(SolverError, match="differ by a factor"):
+        solve_fastsync(graph.replace(information=info))
+
+
+def test_one_pose_is_held_where_the_anchor_is():
+    graph = PoseGraph(1, np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)),
+                      np.zeros((0, 3, 3)), initial=np.array([[1.0, 2.0, 0.5]]))
+    assert solve_fastsync(graph).poses.tolist() == [[1.0, 2.0, 0.5]]

@@ -98,3 +98,36 @@ def test_gigabyte_csv_is_streamed(tmp_path):
     assert err.line == 3 and "NUL byte" in str(err)
     assert elapsed < 2.0
     assert peak < 8 * 2**20
+
+
+def test_fields_are_split_at_c_locale_whitespace_only():
+    from linslam.io._lines import split_fields
+
+    assert split_fields(" a\tb\x0bc\x0cd\r ") == ["a", "b", "c", "d"]
+    # str.split() would also split at these; C's isspace does not
+    for space in ("\x1c", "\x1f", "\u00a0", "\u2003", "\u3000"):
+        assert split_fields(f"a{space}b c") == [f"a{space}b", "c"]
+
+
+@pytest.mark.parametrize("text", ["1", "-1", "+.5", "5.", "1e5", "1E-5", "007", "inf", "nan",
+                                  "-Infinity"])
+def test_c_locale_number_text_is_accepted(text):
+    from linslam.io._lines import is_number_text
+
+    assert is_number_text(text)
+
+
+@pytest.mark.parametrize("text", ["1_0", "\u0661", "\uff11", " 1", "1\u2003", "0x10", "1e",
+                                  "", "1\x1c"])
+def test_other_number_text_is_refused(text):
+    from linslam.io._lines import is_number_text
+
+    assert not is_number_text(text)
+
+
+def test_an_integer_beyond_int_s_digit_limit_is_out_of_range():
+    from linslam.io._lines import parse_int
+
+    with pytest.raises(InputError, match="out of range"):
+        parse_int("9" * 5000, "id", "f", 1)
+    assert parse_int("0" * 40 + "12", "id", "f", 1) == 12

@@ -2,24 +2,27 @@
 
 Writes `report.md` (the claims table first when any section judged claims, then one section
 per results folder, each with its tables and figures), `report.html` (the same, rendered),
-`tables/*.md|csv|tex` and `figures/*.png|pdf`. Rows are rebuilt from the trial files by the
-runner's `collect_results`; trials whose files are missing or damaged are listed, and a
-`results.csv` older than the trials is said to be stale (it is never what the report reads).
+`tables/*.md|csv|tex` and `figures/*.png|pdf`. Rows are rebuilt from the trial files
+(`reports.data.load_results`); trials not run yet are counted, damaged ones listed
+with why, and a `results.csv` older than the trials is said to be stale (it is never what the
+report reads).
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 from reports.claims import Claim
-from reports.data import Results, load_results, safe_name
+from reports.data import MAX_LISTED, Results, load_results, one_line, safe_name
 from reports.html import markdown_to_html
 from reports.sections import Context, Section, build_section
-from reports.tables import Statistic
+from reports.tables import Statistic, md_cell
 
 SECTION_ORDER = ("reproduce", "knobs", "ablate-thresholds", "ablate-gps-triangles", "noise",
                  "outliers", "scaling", "initialization", "real")
@@ -39,6 +42,19 @@ def results_folders(path: str | Path) -> list[Path]:
                      "`linslam run` first)", source=str(path))
 
 
+def _environment(folder: Path) -> dict[str, Any]:
+    """`env.json` as an object ({} when it is missing or damaged: it only annotates)."""
+    try:
+        env = json.loads((folder / "env.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return env if isinstance(env, dict) else {}
+
+
+def _object(value: object) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
 def provenance(results: Results) -> str:
     """Where the numbers come from: config, variant, commit, environment, missing trials."""
     from experiments.results import stale_results
@@ -49,70 +65,125 @@ def provenance(results: Results) -> str:
                 else "") + "."]
     spec = results.spec
     if spec.get("source"):
-        lines.append(f"Config `{spec['source']}`, variant {spec.get('variant', 'full')}.")
-    env_path = results.folder / "env.json"
-    if env_path.exists():
-        try:
-            env = json.loads(env_path.read_text(encoding="utf-8"))
-        except ValueError:
-            env = {}
-        git = env.get("git") or {}
-        commit = git.get("commit") if isinstance(git, dict) else None
-        dirty = " (uncommitted changes)" if isinstance(git, dict) and git.get("dirty") else ""
-        packages = env.get("packages") or {}
-        bits = [f"commit {str(commit)[:12]}{dirty}" if commit else None,
-                f"Python {env.get('python')}" if env.get("python") else None,
-                f"CPU {env.get('cpu')}" if env.get("cpu") else None,
-                f"{env.get('cpu_count')} cores" if env.get("cpu_count") else None,
-                ", ".join(f"{k} {packages[k]}" for k in ("numpy", "scipy", "gtsam")
-                          if k in packages) or None,
-                "CHOLMOD" if env.get("cholmod") else None]
-        if any(bits):
-            lines.append("Environment: " + ", ".join(b for b in bits if b) + " (env.json).")
+        lines.append(f"Config `{one_line(spec['source'])}`, variant "
+                     f"{one_line(spec.get('variant', 'full'))}.")
+    env = _environment(results.folder)
+    git = _object(env.get("git"))
+    commit = git.get("commit")
+    dirty = " (uncommitted changes)" if git.get("dirty") else ""
+    packages = _object(env.get("packages"))
+    bits = [f"commit {one_line(commit)[:12]}{dirty}" if commit else None,
+            f"Python {one_line(env.get('python'))}" if env.get("python") else None,
+            f"CPU {one_line(env.get('cpu'))}" if env.get("cpu") else None,
+            f"{one_line(env.get('cpu_count'))} cores" if env.get("cpu_count") else None,
+            ", ".join(f"{k} {one_line(packages[k])}" for k in ("numpy", "scipy", "gtsam")
+                      if k in packages) or None,
+            "CHOLMOD" if env.get("cholmod") else None]
+    if any(bits):
+        lines.append("Environment: " + ", ".join(b for b in bits if b) + " (env.json).")
     missing = rows.attrs.get("missing", [])
     if missing:
-        lines.append(f"**{len(missing)} trials of the spec have no valid trial file** (not run "
-                     "yet, or damaged): run `linslam run` again to complete them.")
+        lines.append(f"**{len(missing)} trials of the spec have no trial file** (not run "
+                     "yet): run `linslam run` again to complete them.")
     if stale_results(results.folder):
         lines.append("Note: `results.csv` is missing or older than the trial files; this report "
                      "was built from the trial files themselves.")
     return " ".join(lines)
 
 
+def _trials(count: int) -> str:
+    return f"{count} trial" if count == 1 else f"{count} trials"
+
+
+def damaged_block(results: Results) -> str | None:
+    """The damaged trials, one line each with why (None when there are none)."""
+    if not results.damaged:
+        return None
+    listed = list(results.damaged.items())[:MAX_LISTED]
+    lines = [f"**{_trials(len(results.damaged))} damaged**, left out of the tables and figures "
+             "unless the note says otherwise (run `linslam run` again to redo them):", ""]
+    lines += [f"- `trials/{one_line(trial_id)}.json`: {one_line(reason)}"
+              for trial_id, reason in listed]
+    if len(results.damaged) > len(listed):
+        lines.append(f"- ... and {len(results.damaged) - len(listed)} more")
+    return "\n".join(lines)
+
+
 def claims_table(claims: list[Claim]) -> str:
     lines = ["| claim | hypothesis | verdict | evidence | figures |", "|---|---|---|---|---|"]
     for c in claims:
         figs = ", ".join(f"[{Path(f).stem}]({f})" for f in c.figures) or "—"
-        lines.append(f"| {c.key} | {c.hypothesis} | **{c.verdict}** | {c.evidence} | {figs} |")
+        cells = (md_cell(c.key), md_cell(c.hypothesis), f"**{md_cell(c.verdict)}**",
+                 md_cell(c.evidence), figs)
+        lines.append("| " + " | ".join(cells) + " |")
     rules = "\n".join(f"- **{c.key}**: {c.rule}" for c in claims)
     return "\n".join(lines) + "\n\nRules (applied to the tables below):\n\n" + rules
 
 
+def _no_warning(message: str) -> None:
+    """The default of `build_report(warn=...)`: say nothing."""
+
+
+def _load_all(results_dir: str | Path) -> tuple[list[Results], list[InputError]]:
+    """Every results folder under `results_dir`, and why any of several had nothing usable (an
+    error when nothing usable remains anywhere)."""
+    folders = results_folders(results_dir)
+    loaded, refused = [], []
+    for folder in folders:
+        try:
+            loaded.append(load_results(folder))
+        except InputError as err:
+            if len(folders) == 1:
+                raise
+            refused.append(err)
+    if not loaded:
+        raise refused[0]
+    return loaded, refused
+
+
+def skipped_block(refused: list[InputError]) -> str:
+    """The results folders left out of the report, one line each with why."""
+    return "\n".join(["**Results folders skipped** (nothing usable in them):", ""]
+                     + [f"- {one_line(err)}" for err in refused])
+
+
 def build_report(results_dir: str | Path, report_dir: str | Path,
-                 statistic: Statistic = "median") -> list[Path]:
-    """Write the report; returns the paths written (report.md first)."""
+                 statistic: Statistic = "median",
+                 warn: Callable[[str], None] = _no_warning) -> list[Path]:
+    """Write the report; returns the paths written (report.md first). `warn` gets one line
+    per results folder skipped or holding damaged trials."""
     out = Path(report_dir)
-    out.mkdir(parents=True, exist_ok=True)
     sections: list[tuple[Results, Section]] = []
-    for folder in results_folders(results_dir):
-        results = load_results(folder)
-        prefix = safe_name(results.name or folder.name)
+    loaded, refused = _load_all(results_dir)
+    for err in refused:
+        warn(f"{err} (folder skipped)")
+    out.mkdir(parents=True, exist_ok=True)
+    for results in loaded:
+        prefix = safe_name(results.name or results.folder.name)
         sections.append((results, build_section(Context(results, out, prefix, statistic))))
     order = {kind: k for k, kind in enumerate(SECTION_ORDER)}
     sections.sort(key=lambda rs: order.get(rs[0].section, len(order)))
     claims = [c for _, s in sections for c in s.claims]
-    title = sections[0][0].name if len(sections) == 1 else Path(results_dir).name
+    title = sections[0][0].name if len(sections) == 1 else one_line(Path(results_dir).name)
     md = [f"# linslam report: {title}",
           f"Built {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `linslam report`. "
           "Tables give the median and inter-quartile range over trials unless a caption says "
           "otherwise; figures' error bars are inter-quartile ranges."]
+    if refused:
+        md.append(skipped_block(refused))
     if claims:
         md += ["## Claims", claims_table(claims)]
     for results, sec in sections:
-        md.append(f"## {sec.title}")
-        if results.spec.get("description"):
-            md.append(str(results.spec["description"]))
+        md.append(f"## {one_line(sec.title)}")
+        if results.description:
+            md.append(results.description)
         md.append(provenance(results))
+        damaged = damaged_block(results)
+        if damaged:
+            md.append(damaged)
+            first = next(iter(results.damaged.items()))
+            warn(f"{results.folder}: {_trials(len(results.damaged))} damaged, listed in the "
+                 f"report (first: trials/{first[0]}.json: {first[1]})")
         md += sec.blocks
     text = "\n\n".join(md) + "\n"
     report_md, report_html = out / "report.md", out / "report.html"

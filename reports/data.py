@@ -1,19 +1,26 @@
 """What a report reads from a results folder: the rows, the spec, saved estimates and truths.
 
-Rows always come from the runner's `collect_results`, which rebuilds them from the trial files
-(a `results.csv` that is older than the trials is never read silently). Estimates are the
+Rows are rebuilt from the trial files, each checked by the runner's `read_trial` and typed by
+its `frame_of` (a `results.csv` that is older than the trials is never read). Estimates are the
 trials' `.g2o` files (vertex poses = the estimate, edges = the input graph), truths the
 generated graphs' truth CSV under `graphs/`, optima the best-known optimum CSV beside them;
 each row names its files (`estimate_file`, `truth_file`, `optimum_file`).
+
+A trial the report cannot use (a damaged record, a value of the wrong type, a stored path that
+leads out of the results folder) is left out and listed with why; no stored path is read
+unless it resolves inside the results folder (symbolic links followed).
 """
 
 from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -21,6 +28,18 @@ import pandas as pd
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.types import FloatArray
+
+_T = TypeVar("_T")
+
+
+FILE_KEYS = ("estimate_file", "truth_file", "labels_file", "optimum_file")
+"""Row keys naming a file of the results folder (relative to it)."""
+
+IDENTITY_KEYS = ("trial_id", "experiment", "part", "graph", "method", "seed", "status")
+"""Row keys a usable trial must have a value for."""
+
+MAX_LISTED = 20
+"""Damaged trials named one by one in the report (the rest are counted)."""
 
 
 @dataclass(frozen=True)
@@ -30,38 +49,73 @@ class Results:
     folder: Path
     """The results directory."""
     rows: pd.DataFrame
-    """One row per trial (the runner's tidy columns)."""
+    """One row per usable trial (the runner's tidy columns)."""
     spec: dict[str, Any]
     """The resolved experiment (`spec.json`): name, section, description, parts."""
+    damaged: dict[str, str] = field(default_factory=dict)
+    """Trial id -> why it is left out or lacks its figures (one line each); sections add the
+    trials whose files turn out unreadable when they read them."""
 
     @property
     def name(self) -> str:
-        return str(self.spec.get("name") or self.folder.name)
+        return one_line(self.spec.get("name")) or self.folder.name
 
     @property
     def section(self) -> str:
-        return str(self.spec.get("section") or "")
+        return one_line(self.spec.get("section"))
+
+    @property
+    def description(self) -> str:
+        return one_line(self.spec.get("description"))
 
     def part_description(self, part: str) -> str:
-        for p in self.spec.get("parts", []):
-            if p.get("name") == part:
-                return str(p.get("description") or "")
+        parts = self.spec.get("parts")
+        for p in parts if isinstance(parts, list) else []:
+            if isinstance(p, dict) and p.get("name") == part:
+                return one_line(p.get("description"))
         return ""
 
 
+def one_line(value: object) -> str:
+    """A user-supplied value as one line of text ("" for None), so it cannot start a Markdown
+    block (a heading, a table row, a list) of its own."""
+    return "" if value is None else " ".join(str(value).split())
+
+
 def load_results(folder: str | Path) -> Results:
-    """Rows (rebuilt from the trial files by the runner) and the resolved spec."""
-    from experiments.runner import collect_results
+    """The usable trials (rows typed as the runner's `frame_of` types them), the resolved spec,
+    and the damaged trials with their reasons.
+
+    A trial file the runner would run again (`read_trial` refuses it) is damaged; so is a row
+    that names a file outside the folder (never read) or holds a value of the wrong type.
+    Trials without a trial file are in `rows.attrs["missing"]`.
+    """
+    from experiments.results import frame_of, trial_json
 
     path = Path(folder)
     if not (path / "trials").is_dir():
         raise InputError("not a results folder (no trials/; run `linslam run` first)",
                          source=str(folder))
-    rows = collect_results(path)
-    if rows.empty:
-        raise InputError("no finished trials in this results folder", source=str(folder))
-    spec_path = path / "spec.json"
-    spec = json.loads(spec_path.read_text(encoding="utf-8")) if spec_path.exists() else {}
+    spec = _read_spec(path)
+    records: list[dict[str, Any]] = []
+    damaged: dict[str, str] = {}
+    missing: list[str] = []
+    for trial_id in _trial_ids(path, spec):
+        if safe_name(trial_id) != trial_id:  # "../x" would name a file outside trials/
+            damaged[trial_id] = "spec.json names it, but it is not a trial id (not read)"
+            continue
+        if not trial_json(path, trial_id).exists():
+            missing.append(trial_id)
+            continue
+        row, reason = _usable_row(path, trial_id)
+        if row is not None:
+            records.append(row)
+        else:
+            damaged[trial_id] = reason
+    if not records:
+        raise _nothing_usable(path, damaged)
+    rows = frame_of(records)
+    rows.attrs["missing"] = missing
     for col, default in (("part", "main"), ("graph_base", None), ("method_base", None)):
         if col not in rows:
             rows[col] = default
@@ -71,7 +125,172 @@ def load_results(folder: str | Path) -> Results:
     if "peak_rss_mb" in rows and "base_rss_mb" in rows:  # what the trial itself added
         rows["rss_growth_mb"] = (pd.to_numeric(rows["peak_rss_mb"], errors="coerce")
                                  - pd.to_numeric(rows["base_rss_mb"], errors="coerce"))
-    return Results(path, rows, spec)
+    return Results(path, rows, spec, damaged)
+
+
+def _usable_row(folder: Path, trial_id: str) -> tuple[dict[str, Any] | None, str]:
+    """The trial's row when the report can use it, else (None, why not)."""
+    from experiments.results import read_trial, trial_json
+
+    file = trial_json(folder, trial_id)
+    if inside(folder, str(file.relative_to(folder))) is None:
+        return None, "the trial file links out of the results folder (not read)"
+    reason = _path_damage(folder, _raw_row(file))
+    if reason is not None:
+        return None, reason
+    try:
+        record = read_trial(folder, trial_id)
+    except (TypeError, ValueError, OSError) as err:  # a record the runner's check trips on
+        return None, f"unreadable trial record ({one_line(err)})"
+    if record is None:
+        return None, "not a complete trial record (`linslam run` runs it again)"
+    reason = row_damage(record["row"])
+    return (record["row"], "") if reason is None else (None, reason)
+
+
+def _read_spec(folder: Path) -> dict[str, Any]:
+    """`spec.json` as an object ({} when there is none)."""
+    spec_path = folder / "spec.json"
+    if not spec_path.exists():
+        return {}
+    try:
+        spec = json.loads(spec_path.read_text(encoding="utf-8"))
+    except ValueError:  # includes a file that is not UTF-8
+        spec = None
+    if not isinstance(spec, dict):
+        raise InputError("unreadable spec.json (run `linslam run` again)", source=str(spec_path))
+    return spec
+
+
+def _trial_ids(folder: Path, spec: dict[str, Any]) -> list[str]:
+    """The trial ids of the folder's last run (spec.json), else every trial file's stem."""
+    if not spec:
+        return sorted(p.stem for p in (folder / "trials").glob("*.json"))
+    trials = spec.get("trials")
+    entries = trials if isinstance(trials, list) else []
+    if not entries or not all(isinstance(t, dict) and "trial_id" in t for t in entries):
+        raise InputError("spec.json lists no trials (run `linslam run` again)",
+                         source=str(folder / "spec.json"))
+    return [str(t["trial_id"]) for t in entries]
+
+
+def _nothing_usable(folder: Path, damaged: dict[str, str]) -> InputError:
+    from experiments.results import trial_json
+
+    if not damaged:
+        return InputError("no finished trials in this results folder", source=str(folder))
+    trial_id, reason = next(iter(damaged.items()))
+    more = f" (and {len(damaged) - 1} more damaged)" if len(damaged) > 1 else ""
+    return InputError(f"{reason}; no usable trial in the results folder{more}",
+                      source=str(trial_json(folder, trial_id)))
+
+
+def _raw_row(file: Path) -> dict[str, Any]:
+    """The record's row as stored ({} when the file does not hold one)."""
+    try:
+        record = json.loads(file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    row = record.get("row") if isinstance(record, dict) else None
+    return row if isinstance(row, dict) else {}
+
+
+def inside(folder: Path, stored: str) -> Path | None:
+    """The file a row names, when `stored` is a relative path that resolves inside `folder`
+    (symbolic links followed); None for anything else."""
+    if not stored or "\x00" in stored or Path(stored).is_absolute():
+        return None
+    try:
+        base = folder.resolve()
+        target = (folder / stored).resolve()
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, a name the OS refuses
+        return None
+    return target if target.is_relative_to(base) else None
+
+
+def _path_damage(folder: Path, row: dict[str, Any]) -> str | None:
+    """Why the row's file paths cannot be read (None when they all can)."""
+    for key in FILE_KEYS:
+        stored = row.get(key)
+        if stored is None or stored == "":
+            continue
+        if not isinstance(stored, str):
+            return f"{key} is not a path ({_shown(stored)})"
+        if inside(folder, stored) is None:
+            return f"{key} {_shown(stored)} is outside the results folder (not read)"
+    return None
+
+
+@cache
+def _declared_type(key: str) -> str:
+    """The column type the runner's table gives `key` whatever its values ("object": typed by
+    the values, as graph.<key>, set.<key> and extra columns are)."""
+    from experiments.results import frame_of
+
+    return str(frame_of([{key: None}])[key].dtype)
+
+
+_INT64 = range(-(2**63), 2**63)
+"""What an Int64 column holds."""
+
+
+def _fits(value: Any, declared: str) -> bool:
+    """Whether `value` is of the column's declared type (and within its range)."""
+    if value is None:
+        return True
+    if isinstance(value, bool):
+        return declared in ("boolean", "object")
+    if declared == "float64":
+        return isinstance(value, float) or (isinstance(value, int) and abs(value) < 2**1023)
+    if declared == "Int64":
+        return (isinstance(value, int) and value in _INT64) or (
+            isinstance(value, float) and value.is_integer() and abs(value) < 2**63)
+    if declared == "boolean":
+        return False
+    if declared == "string":
+        return isinstance(value, str)
+    return True
+
+
+def _untableable(row: dict[str, Any]) -> str | None:
+    """Why the runner's `frame_of` cannot table `row` (None when it can); a lossy cast counts,
+    so its warning never reaches the terminal."""
+    from experiments.results import frame_of
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            frame_of([row])
+        except (TypeError, ValueError, OverflowError, Warning) as err:
+            return one_line(err) or type(err).__name__
+    return None
+
+
+def row_damage(row: dict[str, Any]) -> str | None:
+    """Why a trial's row cannot be tabled (a value of the wrong type, an identity key without
+    a value), or None."""
+    for key in IDENTITY_KEYS:
+        if row.get(key) is None:
+            return f"{key} has no value"
+    for key, value in row.items():
+        declared = _declared_type(key)
+        if not _fits(value, declared):
+            expected = {"float64": "a number", "Int64": "an integer", "boolean": "true or false",
+                        "string": "a string"}[declared]
+            return f"{key} is {_shown(value)}, not {expected}"
+    if _untableable(row) is None:
+        return None
+    for key, value in row.items():  # name the value the table cannot hold
+        why = _untableable({key: value})
+        if why is not None:
+            return f"{key} is {_shown(value)}, which the results table cannot hold ({why})"
+    return f"a value the results table cannot hold ({_untableable(row)})"
+
+
+def _shown(value: Any) -> str:
+    """A stored value as the note shows it (JSON, cut short)."""
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def safe_name(label: str) -> str:
@@ -80,52 +299,71 @@ def safe_name(label: str) -> str:
 
 
 def _file(results: Results, row: pd.Series | dict[str, Any], key: str) -> Path | None:
-    rel = row.get(key) if isinstance(row, dict) else row.get(key, None)
-    if rel is None or (isinstance(rel, float) and np.isnan(rel)) or not str(rel):
+    stored = row.get(key) if isinstance(row, dict) else row.get(key, None)
+    if not isinstance(stored, str) or not stored:
         return None
-    path = results.folder / str(rel)
-    return path if path.exists() else None
+    path = inside(results.folder, stored)
+    return path if path is not None and path.exists() else None
+
+
+def _read(results: Results, row: pd.Series | dict[str, Any], key: str,
+          reader: Callable[[Path], _T]) -> _T | None:
+    """`reader` on the row's file `key`; None when there is none or it cannot be read (the
+    trial is then noted as damaged)."""
+    path = _file(results, row, key)
+    if path is None:
+        return None
+    try:
+        return reader(path)
+    except (InputError, OSError, ValueError) as err:
+        trial_id = str(row.get("trial_id") or "?")
+        results.damaged.setdefault(trial_id, f"{key} unreadable ({one_line(err)})")
+        return None
 
 
 def estimate_graph(results: Results, row: pd.Series | dict[str, Any]) -> PoseGraph | None:
     """The trial's saved estimate as a graph (vertex poses = the estimate), or None."""
     from linslam.io import read_graph
 
-    path = _file(results, row, "estimate_file")
-    return read_graph(path) if path is not None else None
+    return _read(results, row, "estimate_file", read_graph)
+
+
+def _trajectory(path: Path) -> FloatArray:
+    from linslam.io import read_trajectory_csv
+
+    _, poses = read_trajectory_csv(path)
+    return np.asarray(poses, dtype=np.float64)
 
 
 def reference_poses(results: Results, row: pd.Series | dict[str, Any]) -> FloatArray | None:
     """What the trial is scored against: the generated graph's truth, else the best-known
     optimum (real graphs), else None."""
-    from linslam.io import read_trajectory_csv
-
     for key in ("truth_file", "optimum_file"):
-        path = _file(results, row, key)
-        if path is not None:
-            _, poses = read_trajectory_csv(path)
-            return np.asarray(poses, dtype=np.float64)
+        poses = _read(results, row, key, _trajectory)
+        if poses is not None:
+            return poses
     return None
 
 
 def optimum_poses(results: Results, row: pd.Series | dict[str, Any]) -> FloatArray | None:
     """The best-known optimum of the trial's graph, when the run computed one."""
-    from linslam.io import read_trajectory_csv
-
-    path = _file(results, row, "optimum_file")
-    if path is None:
-        return None
-    _, poses = read_trajectory_csv(path)
-    return np.asarray(poses, dtype=np.float64)
+    return _read(results, row, "optimum_file", _trajectory)
 
 
 def trial_record(results: Results, trial_id: str) -> dict[str, Any]:
     """The trial's JSON record (row, config, phases, diagnostics); {} when unreadable."""
     p = results.folder / "trials" / f"{trial_id}.json"
     try:
-        return dict(json.loads(p.read_text(encoding="utf-8")))
+        record = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
+    return record if isinstance(record, dict) else {}
+
+
+def diagnostic(results: Results, trial_id: str, key: str) -> Any:
+    """One value of the trial's back-end diagnostics (None when it has none)."""
+    diagnostics = trial_record(results, trial_id).get("diagnostics")
+    return diagnostics.get(key) if isinstance(diagnostics, dict) else None
 
 
 def ok_rows(rows: pd.DataFrame) -> pd.DataFrame:

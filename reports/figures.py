@@ -215,7 +215,9 @@ def bar_limits(values: Sequence[float], auto: tuple[float, float], logy: bool
     positive = [v for v in values if np.isfinite(v) and v > 0]
     if positive:
         low = min(low, min(positive) / 3.0)
-    return low, high * 4.0
+    if not low > 0:  # no positive bar to stand on (a log axis refuses a bottom <= 0)
+        low = 0.1
+    return low, max(high * 4.0, low * 10.0)
 
 
 def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str, logx: bool, logy: bool) -> None:

@@ -1,15 +1,17 @@
 """A self-contained HTML rendering of the report's Markdown (no network, no extra package).
 
 Renders the subset the report writes: headings, paragraphs, pipe tables, images, links, bold,
-italics, inline code, bullet lists and fenced code blocks. Text is HTML-escaped first, so a
-label can never inject markup. The page is one file with its styles inline; images stay as
-relative links to the PNGs beside it.
+italics, inline code, bullet lists and fenced code blocks. Every character of the text is
+HTML-escaped (attribute values too), so a label or a description can never inject markup, and
+a link or image keeps its target only when that is an http, https or relative URL. The page is
+one file with its styles inline; images stay as relative links to the PNGs beside it.
 """
 
 from __future__ import annotations
 
 import html
 import re
+from urllib.parse import unquote
 
 _STYLE = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; max-width: 1100px;
@@ -23,17 +25,66 @@ h1, h2, h3 { border-bottom: 1px solid #eee; padding-bottom: 0.2em; }
 """
 
 
+_TOKEN = re.compile(r"`(?P<code>[^`]+)`"
+                    r"|!\[(?P<alt>[^\]]*)\]\((?P<src>[^)\s]+)\)"
+                    r"|\[(?P<text>[^\]]+)\]\((?P<href>[^)\s]+)\)")
+"""Code spans, images and links, matched left to right (a code span's text is never a link)."""
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
+"""Control characters: never in the page (NUL also marks the placeholders of `inline`)."""
+
+_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*):")
+_SAFE_SCHEMES = frozenset({"http", "https"})
+
+
+def safe_url(url: str) -> bool:
+    """True for an http, https or relative URL. Judged as a browser reads it (tabs and newlines
+    removed, leading and trailing controls and spaces stripped) and also after decoding HTML
+    entities and %-escapes, so `JaVaScRiPt:`, ` javascript:`, `java&#x09;script:` and
+    `javascript&#58;` are all refused, as are data:, vbscript: and every other scheme."""
+    for view in (url, html.unescape(url), unquote(url), unquote(html.unescape(url))):
+        cleaned = re.sub(r"[\t\n\r]", "", view).strip("".join(map(chr, range(33))))
+        scheme = _SCHEME.match(cleaned)
+        if scheme is not None:
+            if scheme.group(1).lower() not in _SAFE_SCHEMES:
+                return False
+        elif ":" in re.split(r"[/?#\\]", cleaned, maxsplit=1)[0]:
+            return False  # a colon before any path: not a plain relative URL
+    return True
+
+
+def _emphasis(escaped: str) -> str:
+    escaped = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", escaped)
+    return re.sub(r"(?<![*\w])\*([^*\s][^*]*)\*(?![*\w])", r"<em>\1</em>", escaped)
+
+
 def inline(text: str) -> str:
-    """Inline Markdown of already-escaped text -> HTML."""
-    text = re.sub(r"`([^`]+)`", r"<code>\1</code>", text)
-    text = re.sub(r"!\[([^\]]*)\]\(([^)\s]+)\)", r'<img src="\2" alt="\1">', text)
-    text = re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', text)
-    text = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", text)
-    text = re.sub(r"(?<![*\w])\*([^*\s][^*]*)\*(?![*\w])", r"<em>\1</em>", text)
-    return text
+    """Inline Markdown -> HTML. Every character of `text` is HTML-escaped (quotes too, so no
+    value can leave an attribute); links and images keep their target only when it is an http,
+    https or relative URL (`safe_url`), else they stay as their escaped Markdown text."""
+    pieces: list[str] = []
+
+    def keep(piece: str) -> str:
+        pieces.append(piece)
+        return f"\x00{len(pieces) - 1}\x00"
+
+    def token(m: re.Match[str]) -> str:
+        if m["code"] is not None:
+            return keep(f"<code>{html.escape(m['code'])}</code>")
+        url = m["src"] if m["src"] is not None else m["href"]
+        if not safe_url(url):
+            return keep(html.escape(m.group(0)))
+        if m["src"] is not None:
+            return keep(f'<img src="{html.escape(url)}" alt="{html.escape(m["alt"])}">')
+        return keep(f'<a href="{html.escape(url)}">{inline(m["text"])}</a>')
+
+    marked = _TOKEN.sub(token, _CONTROL.sub("", text))
+    rendered = _emphasis(html.escape(marked))
+    return re.sub("\x00([0-9]+)\x00", lambda m: pieces[int(m.group(1))], rendered)
 
 
 def _cells(line: str) -> list[str]:
+    r"""The cells of a Markdown table row; `\|` is a `|` inside a cell."""
     body = line.strip()
     if body.startswith("|"):
         body = body[1:]
@@ -55,15 +106,14 @@ def markdown_to_html(markdown: str, title: str = "report") -> str:
             para.clear()
 
     while k < len(lines):
-        raw = lines[k]
-        line = html.escape(raw, quote=False)
+        line = lines[k]
         stripped = line.strip()
         if stripped.startswith("```"):
             flush()
             k += 1
             code = []
             while k < len(lines) and not lines[k].strip().startswith("```"):
-                code.append(html.escape(lines[k], quote=False))
+                code.append(html.escape(_CONTROL.sub("", lines[k])))
                 k += 1
             out.append("<pre><code>" + "\n".join(code) + "</code></pre>")
         elif not stripped:
@@ -79,7 +129,7 @@ def markdown_to_html(markdown: str, title: str = "report") -> str:
             k += 2
             body = []
             while k < len(lines) and lines[k].strip().startswith("|"):
-                body.append(_cells(html.escape(lines[k], quote=False)))
+                body.append(_cells(lines[k]))
                 k += 1
             out.append("<table><thead><tr>" + "".join(f"<th>{inline(c)}</th>" for c in header)
                        + "</tr></thead><tbody>")
@@ -91,8 +141,7 @@ def markdown_to_html(markdown: str, title: str = "report") -> str:
             flush()
             items = []
             while k < len(lines) and re.match(r"^\s*[-*]\s+", lines[k]):
-                items.append(inline(re.sub(r"^\s*[-*]\s+", "",
-                                           html.escape(lines[k], quote=False))))
+                items.append(inline(re.sub(r"^\s*[-*]\s+", "", lines[k])))
                 k += 1
             out.append("<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>")
             continue

@@ -79,15 +79,16 @@ class Table:
 
     def markdown(self, fmt: str = ".3g") -> str:
         header = list(self.keys) + [c.title for c in self.columns] + ["n"]
-        body = [self.frame[k].astype(str).tolist() for k in self.keys]
+        body: list[list[object]] = [self.frame[k].tolist() for k in self.keys]
         for col in self.columns:
             mask = self.best_mask(col).tolist()
             body.append([f"**{t}**" if b else t
                          for t, b in zip(self.cells(col, fmt), mask, strict=True)])
         body.append(self.frame["n"].astype(int).astype(str).tolist())
-        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines = ["| " + " | ".join(md_cell(h) for h in header) + " |",
+                 "|" + "---|" * len(header)]
         for r in range(len(self.frame)):
-            lines.append("| " + " | ".join(_md_escape(b[r]) for b in body) + " |")
+            lines.append("| " + " | ".join(md_cell(b[r]) for b in body) + " |")
         return "\n".join(lines) + "\n"
 
     def latex(self, fmt: str = ".3g") -> str:
@@ -130,8 +131,12 @@ def _num(v: float, fmt: str) -> str:
     return format(float(v), fmt)
 
 
-def _md_escape(s: str) -> str:
-    return s.replace("|", r"\|")
+def md_cell(value: object) -> str:
+    """A value as the text of one Markdown table cell: one line, `|` escaped as `\\|` (what
+    `reports.html` reads back), "—" for a missing value."""
+    if value is None or (pd.api.types.is_scalar(value) and bool(pd.isna(value))):
+        return "—"
+    return " ".join(str(value).split()).replace("|", r"\|")
 
 
 def _tex(s: str) -> str:

@@ -1,6 +1,10 @@
 """`linslam report RESULTS_DIR -o REPORT_DIR`: report.md and report.html with tables
 (Markdown, CSV, LaTeX) and figures (PNG, PDF) from a results folder written by `linslam run`,
-or from a folder of such folders (one section each)."""
+or from a folder of such folders (one section each).
+
+Damaged trials (a value of the wrong type, a stored path leading out of the results folder, a
+file that cannot be read) are listed in the report and named in one warning line per folder;
+exit code 2 (one line naming the file) only when no folder has a usable trial."""
 
 from __future__ import annotations
 
@@ -21,9 +25,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from linslam.cli._common import warn
     from reports.build import build_report
 
-    written = build_report(args.results, args.output, statistic=args.statistic)
+    written = build_report(args.results, args.output, statistic=args.statistic, warn=warn)
     for path in written[1:] if args.list else []:
         print(path)
     print(written[0])

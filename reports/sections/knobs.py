@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from reports import figures
-from reports.data import estimate_graph, ok_rows, optimum_poses, reference_poses, trial_record
+from reports.data import diagnostic, estimate_graph, ok_rows, optimum_poses, reference_poses
 from reports.sections.common import (
     ATE,
     F_RATIO,
@@ -110,8 +110,7 @@ def axis_analysis(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
     """Accuracy, GN step and rotation error against L; error against distance from the anchor."""
     ok = ok_rows(rows).copy()
     ok["L"] = pd.to_numeric(ok["set.axis_length"], errors="coerce")
-    ok["gn_step"] = [trial_record(ctx.results, str(t)).get("diagnostics", {}).get("gn_step")
-                     for t in ok["trial_id"]]
+    ok["gn_step"] = [diagnostic(ctx.results, str(t), "gn_step") for t in ok["trial_id"]]
     ok["gn_step"] = pd.to_numeric(ok["gn_step"], errors="coerce")
     ok["acc"] = pd.to_numeric(ok["opt_ate_rmse"] if "opt_ate_rmse" in ok else ok["ate_rmse"],
                               errors="coerce").fillna(pd.to_numeric(ok["ate_rmse"],

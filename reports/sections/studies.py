@@ -30,7 +30,7 @@ from reports.sections.common import (
     time_and_memory_against_poses,
     trajectory_figure,
 )
-from reports.tables import Column, aggregate
+from reports.tables import Column, aggregate, md_cell
 
 TITLES = {
     "ablate-thresholds": "Ablation: thresholds",
@@ -137,7 +137,8 @@ def scaling(ctx: Context) -> Section:
         lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]
         for m in sl:
             largest = ok[ok["method"] == m]["poses"].max()
-            lines.append(f"| {m} | {sl[m]:.2f} | {ml.get(m, float('nan')):.2f} | {largest} |")
+            lines.append(f"| {md_cell(m)} | {sl[m]:.2f} | {ml.get(m, float('nan')):.2f} | "
+                         f"{md_cell(largest)} |")
         s.blocks.append("Fitted log-log slopes (over the per-size medians):\n\n" + "\n".join(lines))
 
     # one figure over every part: the parts of `scaling` are ranges of the same sweep

@@ -3,7 +3,8 @@
 ```
 RESULTS_DIR/
   spec.json              the resolved experiment (parts, graphs, methods with their resolved
-                         back-end configs, every trial id in order), rewritten by each run
+                         back-end configs, every trial id in order), rewritten by each run (a
+                         folder belongs to one config: see `experiments.runner`)
   config.toml            the config file as given
   env.json               environment and git commit of the last run (experiments.environment)
   trials/<id>.json       one trial: its row, resolved config, phases, message, traceback
@@ -34,7 +35,9 @@ Columns of the tidy table (one row per trial; typed: Int64, float64, boolean, st
 
 A trial counts as done only when its JSON file parses, has the keys of a trial record with the
 trial's own id, and (unless it failed) its estimate and graph files are there; anything else is
-run again. `collect_results` rebuilds the table from the trial files, so a reader never depends on
+run again. Every path read or written is inside the folder (`inside_folder`): a trial file or
+a file a record names that leads out of it (an absolute path, `..`, a link) is not read.
+`collect_results` rebuilds the table from the trial files, so a reader never depends on
 `results.csv` being current (`stale_results` says whether it is).
 """
 
@@ -42,8 +45,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from collections.abc import Iterable
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import pandas as pd
@@ -88,16 +93,40 @@ _DTYPES = {**dict.fromkeys(_INT_COLUMNS, "Int64"), **dict.fromkeys(_BOOL_COLUMNS
 """The type of every fixed column (graph.<key>, set.<key> and extra columns: by their values)."""
 
 
+FILE_KEYS = ("estimate_file", "truth_file", "labels_file", "optimum_file")
+"""The row's keys that name a file of the folder (relative paths)."""
+
+
+def inside_folder(out: Path, rel: object, follow: bool = False) -> Path:
+    """`out / rel` for a path relative to the results folder that stays inside it: not
+    absolute, no `..`, no link among its folders that leads out (with `follow`, for a read, the
+    file itself neither); else an `InputError` naming `rel`. A write replaces a link in the
+    file's own place (`linslam.io.atomic`), so only its folders matter there."""
+    if not isinstance(rel, str) or not rel.strip() or "\0" in rel:
+        raise InputError("not a file name of the results folder", source=repr(rel))
+    relative = PurePosixPath(rel)
+    if relative.is_absolute() or ".." in relative.parts:
+        raise InputError("leads out of the results folder", source=rel)
+    if relative.name in ("", ".") or rel.endswith("/"):
+        raise InputError("not a file name of the results folder", source=rel)
+    path = out / rel
+    root = os.path.realpath(out)
+    real = os.path.realpath(path if follow else path.parent)
+    if os.path.commonpath([root, real]) != root:
+        raise InputError(f"leads out of the results folder (to {real})", source=rel)
+    return path
+
+
 def trial_json(out: Path, trial_id: str) -> Path:
     return out / "trials" / f"{trial_id}.json"
 
 
 def read_trial(out: Path, trial_id: str) -> dict[str, Any] | None:
     """The trial's record when it is complete and valid, else None (it must run again)."""
-    path = trial_json(out, trial_id)
     try:
+        path = inside_folder(out, f"trials/{trial_id}.json", follow=True)
         record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, InputError):
         return None
     if not isinstance(record, dict) or not REQUIRED_KEYS <= set(record):
         return None
@@ -107,20 +136,29 @@ def read_trial(out: Path, trial_id: str) -> dict[str, Any] | None:
     if not ROW_KEYS <= set(row) or row["trial_id"] != trial_id:
         return None
     if row["status"] != "failed":
-        for key in ("estimate_file", "truth_file", "labels_file", "optimum_file"):
+        for key in FILE_KEYS:
             rel = row.get(key)
             if key == "estimate_file" and not rel:
                 return None
-            if rel and not _nonempty(out / rel):
+            if rel and not _nonempty_inside(out, rel):
                 return None
     return record
 
 
-def _nonempty(path: Path) -> bool:
+def _nonempty_inside(out: Path, rel: object) -> bool:
     try:
-        return path.stat().st_size > 0
+        return inside_folder(out, rel, follow=True).stat().st_size > 0
+    except (OSError, InputError):
+        return False
+
+
+def regular_nonempty(path: Path) -> bool:
+    """A non-empty regular file in that very place (a link is not one)."""
+    try:
+        info = os.lstat(path)
     except OSError:
         return False
+    return stat.S_ISREG(info.st_mode) and info.st_size > 0
 
 
 def _trial_ids(out: Path) -> list[str]:
@@ -128,9 +166,10 @@ def _trial_ids(out: Path) -> list[str]:
     spec = out / "spec.json"
     if spec.exists():
         try:
-            data = json.loads(spec.read_text(encoding="utf-8"))
+            data = json.loads(inside_folder(out, "spec.json", follow=True).read_text(
+                encoding="utf-8"))
             return [str(t["trial_id"]) for t in data["trials"]]
-        except (ValueError, KeyError, TypeError):
+        except (ValueError, KeyError, TypeError, InputError):
             raise InputError("unreadable spec.json (run `linslam run` again)",
                              source=str(spec)) from None
     return sorted(p.stem for p in (out / "trials").glob("*.json"))

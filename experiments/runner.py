@@ -5,7 +5,15 @@
 one killed with SIGKILL, resumes where it was, and a damaged trial file is run again. Each trial
 is written atomically as soon as it ends: its files first, its JSON record last. One run at a
 time per folder: a second `run` into a folder another is writing is refused (an flock on
-`.lock`, released by the kernel even when the holder is killed).
+`.lock`, released by the kernel even when the holder is killed; the lock file is opened without
+following a link and never truncated).
+
+A folder belongs to one config: a run whose trials do not include every trial the folder
+already holds (another config, or the quick variant of a full one) is refused before anything
+is written, naming both, since its tables would hide the others' results. The same config
+resumes, and a config that only adds trials extends the folder. Every path written is inside
+the folder: a file name from a worker that leads out of it (absolute, `..`, a linked folder)
+makes that trial a failed row naming the path; nothing is written there.
 
 Where trials run:
 - serially in this process (`jobs=1`), BLAS limited to one thread (threadpoolctl);
@@ -17,6 +25,11 @@ Where trials run:
   recorded (`peak_rss_mb`, and `base_rss_mb`: the child's RSS after importing the back-ends).
   They run on this machine even with a scheduler.
 
+Local workers and timing children die with this process (Linux: a parent-death signal, set
+when they start, which also covers SIGKILL; elsewhere a thread watching the parent's pid), so a
+killed run leaves no process behind. A scheduler address is checked and connected to before
+anything is written: a bad or unreachable one is one error line.
+
 `echo=True` prints one line per finished trial and the path of results.csv on stdout; when stdout
 is closed early (`linslam run ... | head -1`) the run carries on silently and writes everything.
 """
@@ -24,11 +37,17 @@ is closed early (`linslam run ... | head -1`) the run carries on silently and wr
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import json
 import multiprocessing
 import os
+import signal
+import socket
+import stat
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -36,7 +55,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from experiments.results import collect_results, read_trial, write_results
+from experiments.results import (
+    FILE_KEYS,
+    collect_results,
+    inside_folder,
+    read_trial,
+    regular_nonempty,
+    write_results,
+)
 from experiments.spec import ExperimentSpec, Trial, load_spec
 from experiments.trial import TRIAL_BLAS_THREADS, base_row, execute_trial, resolve_file
 from linslam.errors import InputError
@@ -103,6 +129,27 @@ def _runnable(spec: ExperimentSpec) -> list[Trial]:
     return [t for t in trials if t.graph.label not in missing]
 
 
+def _open_lock(path: Path) -> int:
+    """The lock file, opened for the lock alone: never through a link (one in its place is
+    replaced by a new empty file) and never truncated."""
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(3):  # a link removed by us can be planted again; give up after a few
+        try:
+            fd = os.open(path, flags, 0o666)
+        except OSError as err:
+            if err.errno == errno.ELOOP and path.is_symlink():
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(path)  # the link only: its target is left as it is
+                continue
+            raise InputError(f"cannot open the lock file: {err.strerror or err}",
+                             source=str(path)) from None
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            return fd
+        os.close(fd)
+        break
+    raise InputError("cannot be used as the lock file (not a regular file)", source=str(path))
+
+
 @contextlib.contextmanager
 def _folder_lock(out: Path) -> Iterator[None]:
     """One run per results folder at a time (an flock, released even on SIGKILL)."""
@@ -112,13 +159,79 @@ def _folder_lock(out: Path) -> Iterator[None]:
     except ImportError:  # pragma: no cover - not POSIX: no lock
         yield
         return
-    with open(out / ".lock", "w") as fh:
+    fd = _open_lock(out / ".lock")
+    try:
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise InputError("another `linslam run` is writing this results folder",
                              source=str(out)) from None
         yield
+    finally:
+        os.close(fd)
+
+
+# ---------------------------------------------------------------- whose folder this is
+
+
+def _folder_spec(out: Path) -> dict[str, Any] | None:
+    """The folder's spec.json (of its last run), None when it is missing or unreadable."""
+    try:
+        data = json.loads(inside_folder(out, "spec.json", follow=True).read_text(
+            encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, InputError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("trials"), list):
+        return None
+    return data
+
+
+def _foreign_trials(spec: ExperimentSpec, out: Path, folder: dict[str, Any] | None) -> list[str]:
+    """The folder's trials that are not trials of `spec`: those its spec.json lists, and every
+    valid trial record on disk."""
+    wanted = {t.trial_id for t in spec.trials()}
+    listed = [str(t.get("trial_id")) for t in (folder or {}).get("trials", [])
+              if isinstance(t, dict)]
+    foreign = [i for i in listed if i not in wanted]
+    seen = set(listed)
+    trials = out / "trials"
+    if trials.is_dir():
+        for path in sorted(trials.glob("*.json")):
+            stem = path.stem
+            if stem not in wanted and stem not in seen and read_trial(out, stem) is not None:
+                foreign.append(stem)
+    return foreign
+
+
+def _config_name(source: object, name: object, variant: object) -> str:
+    where = source if isinstance(source, str) and source else "a config"
+    return f"{where} (experiment {name!r}, {variant})"
+
+
+def _check_folder(spec: ExperimentSpec, out: Path) -> None:
+    """Refuse, before anything is written, a folder whose layout leads out of it, or that holds
+    trials of another config (see the module docstring)."""
+    root = os.path.realpath(out)
+    for sub in ("trials", "graphs"):
+        path = out / sub
+        if not os.path.lexists(path):
+            continue
+        real = os.path.realpath(path)
+        if os.path.commonpath([root, real]) != root:
+            raise InputError(f"leads out of the results folder (to {real}); refusing to write "
+                             "there", source=str(path))
+        if not path.is_dir():
+            raise InputError("is not a folder (the results folder keeps its trials there)",
+                             source=str(path))
+    folder = _folder_spec(out)
+    foreign = _foreign_trials(spec, out, folder)
+    if not foreign:
+        return
+    old = (_config_name(folder.get("source"), folder.get("name"), folder.get("variant"))
+           if folder is not None else "another config")
+    new = _config_name(spec.source, spec.name, spec.variant)
+    raise InputError(f"holds {len(foreign)} trial(s) of {old} that {new} does not include (its "
+                     "tables would hide them); run it into another folder", source=str(out))
 
 
 def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str | None:
@@ -146,19 +259,85 @@ def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str |
     return f"{commit}{'+dirty' if env['git']['dirty'] else ''}" if commit else None
 
 
+def _record_path(out: Path, record: dict[str, Any]) -> Path:
+    """trials/<id>.json of a worker's record; its id must be a plain file name."""
+    trial_id = record.get("trial_id")
+    if not isinstance(trial_id, str) or not trial_id or trial_id in (".", "..") \
+            or "/" in trial_id or "\0" in trial_id:
+        raise InputError(f"a worker returned a record with the trial id {trial_id!r}, not a "
+                         "file name")
+    return inside_folder(out, f"trials/{trial_id}.json")
+
+
+def _refused(record: dict[str, Any], err: InputError) -> dict[str, Any]:
+    """The record of a trial whose output named a path outside the folder: a failed row."""
+    row = record["row"] | dict.fromkeys(FILE_KEYS) | {
+        "status": "failed", "error": f"InputError: {err}"}
+    return record | {"row": row, "traceback": None}
+
+
 def _store(out: Path, output: Output, commit: str | None) -> dict[str, Any]:
-    """Write a trial's files (graph files once), then its JSON record; returns its row."""
-    for rel, text in output["files"].items():
-        path = out / rel
-        if rel.startswith("graphs/") and path.exists() and path.stat().st_size > 0:
+    """Write a trial's files (graph files once), then its JSON record; returns its row. A file
+    outside the folder is never written: the trial becomes a failed row naming the path."""
+    record = output["record"]
+    record_path = _record_path(out, record)
+    try:
+        files = {inside_folder(out, rel): (rel, text) for rel, text in output["files"].items()}
+        for key in FILE_KEYS:
+            if record["row"].get(key):
+                inside_folder(out, record["row"][key])
+    except InputError as err:
+        files, record = {}, _refused(record, err)
+    for path, (rel, text) in files.items():
+        if rel.startswith("graphs/") and regular_nonempty(path):
             continue
         with atomic_write(path) as fh:
             fh.write(text)
-    record = output["record"]
     record["row"]["commit"] = commit
-    with atomic_write(out / "trials" / f"{record['trial_id']}.json") as fh:
+    with atomic_write(record_path) as fh:
         json.dump(record, fh, indent=1)
     return dict(record["row"])
+
+
+# ---------------------------------------------------------------- child processes
+
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal a process gets when its parent (the creating thread) exits."""
+
+
+def _parent_death_signal() -> bool:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux); False elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, every_s: float = 1.0) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(every_s)
+    os._exit(1)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Run at the start of a child process (a pool worker's initializer, a timing child): it
+    is killed when `parent_pid` dies, or exits at once when that already happened."""
+    if not _parent_death_signal():
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                         name="linslam-parent-watch").start()
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
 
 
 # ---------------------------------------------------------------- where trials run
@@ -171,7 +350,10 @@ def _serial(todo: list[Trial], section: str, cache: str | None) -> Iterator[Outp
 
 def _pool(todo: list[Trial], jobs: int, section: str, cache: str | None) -> Iterator[Output]:
     context = multiprocessing.get_context("spawn")  # no forked BLAS/GTSAM thread state
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+    # the workers are started by this thread on submit (spawn), so the parent-death signal,
+    # which follows the creating thread, lasts as long as the run
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent,
+                               initargs=(os.getpid(),))
     finished = False
     abandoning = threading.Event()
     previous_hook = threading.excepthook
@@ -237,27 +419,81 @@ def _abandon(pool: ProcessPoolExecutor) -> None:
             process.join(timeout=10)
 
 
-def _dask(todo: list[Trial], address: str, section: str, cache: str | None) -> Iterator[Output]:
+SCHEDULER_TIMEOUT_S = 10.0
+"""How long connecting to a `--scheduler` may take (a refused connection fails at once)."""
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def _check_address(address: str) -> str:
+    """The scheme of a dask.distributed address; an `InputError` naming it when it is not one
+    (empty, no port, an unknown scheme, an inproc address of another process)."""
+    from distributed.comm import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    shown = f"--scheduler {address!r}"
+    if not address.strip():
+        raise InputError(f"{shown}: empty address (expected tcp://HOST:PORT)")
+    try:
+        scheme, location = parse_address(address, strict=False)
+        get_backend(scheme)
+        if scheme == "inproc":
+            parts = location.split("/")
+            if len(parts) != 3 or not parts[1].isdigit():
+                raise ValueError("expected inproc://HOST/PID/N")
+            if int(parts[1]) != os.getpid():
+                raise ValueError("an inproc address works only inside the process that made it")
+        else:
+            parse_host_port(location)
+    except Exception as err:  # distributed raises ValueError, TypeError, ImportError (ucx), ...
+        raise InputError(f"{shown}: not a scheduler address ({_one_line(err)})") from None
+    return str(scheme)
+
+
+def _probe(address: str) -> None:
+    """Fail at once, not after the timeout, when nothing listens at a TCP address."""
+    from distributed.comm import parse_address, parse_host_port
+
+    _, location = parse_address(address, strict=False)
+    host, port = parse_host_port(location)
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT_S).close()
+    except (OSError, OverflowError, ValueError) as err:
+        reason = getattr(err, "strerror", None) or _one_line(err)
+        raise InputError(f"--scheduler {address!r}: cannot connect ({reason})") from None
+
+
+def connect_scheduler(address: str) -> Any:
+    """A dask.distributed `Client` of `address`; an `InputError` (one line naming the address)
+    when it is not an address, nothing answers there, or the connection fails."""
     try:
         from distributed import Client
-        from distributed import as_completed as dask_completed
     except ImportError:
         raise InputError("--scheduler needs dask.distributed (pip install 'linslam[dask]')"
                          ) from None
+    scheme = _check_address(address)
+    if scheme in ("tcp", "tls", "ws", "wss"):
+        _probe(address)
     try:
-        client = Client(address, timeout=30)
-    except (OSError, TimeoutError) as err:
-        raise InputError(f"--scheduler {address}: cannot connect ({err})") from None
-    try:
-        futures = [client.submit(execute_trial, t, section, cache, pure=False,
-                                 key=f"trial-{t.trial_id}") for t in todo]
-        for fut in dask_completed(futures):
-            yield fut.result()
-    finally:
-        client.close()
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except Exception as err:  # TLS without a TLS config is a TypeError, a timeout an OSError
+        raise InputError(f"--scheduler {address!r}: cannot connect ({_one_line(err)})") from None
 
 
-def _timing_child(trial: Trial, section: str, cache: str | None, conn: Any) -> None:
+def _dask(todo: list[Trial], client: Any, section: str, cache: str | None) -> Iterator[Output]:
+    from distributed import as_completed as dask_completed
+
+    futures = [client.submit(execute_trial, t, section, cache, pure=False,
+                             key=f"trial-{t.trial_id}") for t in todo]
+    for fut in dask_completed(futures):
+        yield fut.result()
+
+
+def _timing_child(trial: Trial, section: str, cache: str | None, conn: Any,
+                  parent_pid: int) -> None:
+    die_with_parent(parent_pid)
     conn.send(execute_trial(trial, section, cache))
     conn.close()
 
@@ -267,7 +503,8 @@ def _timed(todo: list[Trial], section: str, cache: str | None) -> Iterator[Outpu
     context = multiprocessing.get_context("spawn")
     for trial in todo:
         receive, send = context.Pipe(duplex=False)
-        child = context.Process(target=_timing_child, args=(trial, section, cache, send))
+        child = context.Process(target=_timing_child, args=(trial, section, cache, send,
+                                                                  os.getpid()))
         child.start()
         send.close()
         try:
@@ -298,12 +535,23 @@ def run_experiment(
     spec = config if isinstance(config, ExperimentSpec) else load_spec(config, quick=quick)
     out = Path(out_dir)
     trials = _runnable(spec)
-    with _folder_lock(out):
-        return _run(spec, trials, out, jobs, scheduler, progress, retry_failed, optimum_cache,
+    with contextlib.ExitStack() as stack:
+        client = None
+        if scheduler is not None:  # before the folder is touched: a bad address writes nothing
+            client = connect_scheduler(scheduler)
+            stack.callback(_close_quietly, client)
+        stack.enter_context(_folder_lock(out))
+        _check_folder(spec, out)
+        return _run(spec, trials, out, jobs, client, progress, retry_failed, optimum_cache,
                     echo)
 
 
-def _run(spec: ExperimentSpec, trials: list[Trial], out: Path, jobs: int, scheduler: str | None,
+def _close_quietly(client: Any) -> None:
+    with contextlib.suppress(Exception):
+        client.close()
+
+
+def _run(spec: ExperimentSpec, trials: list[Trial], out: Path, jobs: int, client: Any,
          progress: bool, retry_failed: bool, optimum_cache: str | None, echo: bool) -> RunResult:
     commit = _write_folder(spec, trials, out)
 
@@ -323,8 +571,8 @@ def _run(spec: ExperimentSpec, trials: list[Trial], out: Path, jobs: int, schedu
         print(f"{spec.name}: {len(todo)} of {len(trials)} trials to run", file=sys.stderr)
     ran = 0
     try:
-        if scheduler is not None:
-            runs = _dask(others, scheduler, spec.section, optimum_cache)
+        if client is not None:
+            runs = _dask(others, client, spec.section, optimum_cache)
         elif jobs > 1:
             runs = _pool(others, jobs, spec.section, optimum_cache)
         else:

@@ -4,9 +4,12 @@ The config is validated in full before any trial runs (a bad key, method or kind
 Progress goes to stderr (a tqdm bar on a terminal); stdout gets one tab-separated line per
 finished trial (status, part, graph, seed, method, ate_rmse=..., trial seconds) and then
 `results: PATH` of `results.csv`. Exit 0 when every trial has a record (failed trials are rows
-with their error), 1 when some did not finish (a worker died; run again to resume).
+with their error), 1 when some did not finish (a worker died; run again to resume), 2 for bad
+input: a bad config or `--scheduler` address, or a folder holding another config's trials (the
+quick variant is another config than the full one), refused before anything is written.
 When stdout is closed early (`linslam run ... | head -1`) the run carries on without it and
-still writes every trial and the results tables.
+still writes every trial and the results tables. `--jobs` above the usable core count is capped
+to it, with one warning line.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from linslam.cli._common import output_path, positive_int
+from linslam.cli._common import output_path, positive_int, warn
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,13 +40,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def capped_jobs(jobs: int) -> int:
+    """`--jobs`, at most the usable core count (more would only slow every trial down, and
+    distort its timings); a warning line when it is capped."""
+    from experiments.runner import usable_cores
+
+    cores = usable_cores()
+    if jobs <= cores:
+        return jobs
+    warn(f"--jobs {jobs}: only {cores} usable core(s) here; running {cores} job(s)")
+    return cores
+
+
 def run(args: argparse.Namespace) -> int:
     from experiments.runner import run_experiment
     from experiments.spec import load_spec
 
     spec = load_spec(args.config, quick=args.quick)
+    jobs = capped_jobs(args.jobs)
     progress = not args.no_progress and sys.stderr.isatty()
-    result = run_experiment(spec, args.output, jobs=args.jobs, scheduler=args.scheduler,
+    result = run_experiment(spec, args.output, jobs=jobs, scheduler=args.scheduler,
                             progress=progress, retry_failed=args.retry_failed,
                             optimum_cache=args.optimum_cache, echo=True)
     if not result.ok:

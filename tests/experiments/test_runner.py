@@ -114,15 +114,16 @@ def test_unexpected_exception_keeps_traceback(tmp_path):
     assert "Traceback" in record["traceback"] and "in explode" in record["traceback"]
 
 
-def test_quick_and_full_runs_share_a_folder(tiny, tmp_path):
+def test_quick_and_full_runs_do_not_share_a_folder(tiny, tmp_path):
     out = tmp_path / "res"
     quick = run_experiment(load_spec(tiny, quick=True), out)
     assert quick.trials == 9 and pd.read_csv(quick.results_csv).variant.eq("quick").all()
-    full = run_experiment(tiny, out)
-    assert full.ran == 18  # no quick trial is taken for a full one
-    frame = pd.read_csv(full.results_csv)
-    assert len(frame) == 18 and frame.variant.eq("full").all()
-    assert len(list((out / "trials").glob("*.json"))) == 27
+    with pytest.raises(InputError,
+                       match=r"holds 9 trial\(s\) of .*quick.* that .*full.* does not include"):
+        run_experiment(tiny, out)
+    assert len(pd.read_csv(quick.results_csv)) == 9  # the quick results are all still there
+    full = run_experiment(tiny, tmp_path / "full")
+    assert full.ran == 18 and pd.read_csv(full.results_csv).variant.eq("full").all()
 
 
 def test_parquet_and_csv_agree(tiny, tmp_path):

@@ -4,6 +4,7 @@ process starts each: marked slow."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -13,6 +14,9 @@ import psutil
 import pytest
 
 from tests.experiments.test_cli_run import CLI, _env
+
+# `--jobs 2` is capped to the usable cores: on one core the run is serial and has no pool worker
+pytestmark = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 
 CONFIG = """
 seeds = [0, 1, 2]

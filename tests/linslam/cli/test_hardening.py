@@ -246,7 +246,7 @@ def test_outputs_keep_the_umask_mode_and_the_replaced_mode(capsys, tmp_path):
     assert code == 0 and stat.S_IMODE((tmp_path / "a.g2o").stat().st_mode) == 0o604
 
 
-def test_output_through_a_symlink_replaces_its_target(capsys, tmp_path):
+def test_output_that_is_a_symlink_is_replaced_not_followed(capsys, tmp_path):
     path = graph_file(tmp_path)
     (tmp_path / "real").mkdir()
     real = tmp_path / "real" / "est.g2o"
@@ -255,8 +255,9 @@ def test_output_through_a_symlink_replaces_its_target(capsys, tmp_path):
     link.symlink_to(real)
     code, _, _ = run_cli(capsys, "solve", path, "--method", "linear-best", "-o", link)
     assert code == 0
-    assert link.is_symlink() and os.readlink(link) == str(real)
-    assert read_g2o(real).initial.shape == (30, 3)
+    # issue 20: a link in the place of a file linslam writes is replaced, never followed
+    assert not link.is_symlink() and read_g2o(link).initial.shape == (30, 3)
+    assert real.read_text() == "old\n"
     assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["est.g2o"]
 
 

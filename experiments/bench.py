@@ -26,10 +26,13 @@ and the garbage collector is run before and held off during each timed call, as 
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
 (`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
 start that reached it), ATE against that optimum and, on generated graphs, against the truth.
-Peak RSS is measured per contender in a fresh child process, its high-water mark reset after
-the imports and the graph load where Linux allows it (`solve_rss_mb`: the solve's own rise;
-`--no-rss` skips it). The contract (key names, units, directions, `--compare`) is
-`experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by more than 20 %.
+Peak RSS is measured per contender in a fresh child process (`experiments.measure.fresh_solve`),
+its high-water mark reset after the imports and the graph load where Linux allows it
+(`solve_rss_mb`: the solve's own rise; `--no-rss` skips it). Graphs are loaded by
+`experiments.measure.load_graph`, the environment in `meta` is
+`experiments.environment.bench_metadata`'s. The contract (key names, units, directions,
+`--compare`) is `experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by
+more than 20 %.
 The machine is shared: absolute times are noisy, the ratios of contenders timed in the same
 process are the figures to read.
 """
@@ -38,11 +41,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import gc
 import json
-import resource
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -59,11 +59,12 @@ from experiments.bench_contract import (
     compare,
     load_metrics,
     metric_key,
-    run_metadata,
 )
+from experiments.environment import bench_metadata
+from experiments.measure import SolveRequest, fresh_solve, load_graph, timed
 from linslam.cost import graph_cost
+from linslam.errors import SolverError
 from linslam.graph import PoseGraph
-from linslam.io import read_graph
 from linslam.io.atomic import atomic_write
 from linslam.linear.backend import anchor_index
 from linslam.linear.config import paper_preset
@@ -88,16 +89,6 @@ class Contender:
     """The registered method."""
     overrides: dict[str, str]
     """`--set` style overrides."""
-
-
-def load_graph(name: str, data: Path) -> PoseGraph:
-    """A real file (`intel`) or a generated graph (`manhattan-5000`, `intel-2000`, seed 0)."""
-    if "-" in name:
-        from datasets.generate import generate
-
-        kind, n = name.rsplit("-", 1)
-        return generate(kind, n=int(n), seed=0)
-    return read_graph(data / f"{name}.g2o")
 
 
 def reference_optimum(graph: PoseGraph) -> tuple[np.ndarray, float, str]:
@@ -129,20 +120,6 @@ def physical_reference(graph: PoseGraph) -> dict[str, Callable[[], object]]:
         M, _ = unit_diagonal(normal_matrix(sp.csc_matrix(system.matrix)[:, keep], system.weight))
         parts["factor"] = lambda: cholmod.cholesky(M)
     return parts
-
-
-def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
-    """(seconds, result) of one call, the garbage collector run before and held off during it,
-    as `timeit` does (no collection of earlier calls' garbage mid-timing)."""
-    gc.collect()
-    gc.disable()
-    try:
-        t = time.perf_counter()
-        result = fn()
-        elapsed = time.perf_counter() - t
-    finally:
-        gc.enable()
-    return elapsed, result
 
 
 def time_contenders(
@@ -193,59 +170,12 @@ def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
 
 def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
     """(peak RSS of a fresh process that loads the graph and runs the contender once, during
-    the solve where the peak can be reset (`child`), and the same process's RSS before the
-    solve), in MB."""
-    cmd = [sys.executable, "-m", "experiments.bench", "--child", graph_name, c.method,
-           json.dumps(c.overrides), "--data", str(data)]
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-    figures = json.loads(out.strip().splitlines()[-1])
+    the solve where the peak can be reset, and the same process's RSS before the solve), in
+    MB; a `SolverError` naming the contender when the child failed."""
+    figures = fresh_solve(SolveRequest(graph_name, c.method, c.overrides, str(data)))
+    if figures["status"] != "ok":
+        raise SolverError(f"{c.label} on {graph_name}, fresh process: {figures['error']}")
     return figures["peak_mb"], figures["before_mb"]
-
-
-def proc_status_mb(field: str) -> float | None:
-    """A `/proc/self/status` memory field (VmRSS, VmHWM) in MB; None where there is none."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return None
-
-
-def reset_peak_rss() -> bool:
-    """Reset the process's peak-RSS mark (Linux >= 4.0: "5" to /proc/self/clear_refs), so that
-    a later VmHWM is the peak of what ran since; False where that is not possible."""
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-    except OSError:
-        return False
-    return True
-
-
-def child(graph_name: str, method_name: str, overrides: str, data: Path) -> None:
-    """The `--child` mode: one solve, then the peak RSS as a JSON line.
-
-    The peak is the solve's own high-water mark where the kernel lets it be reset after the
-    imports and the graph load (whose transient peak would otherwise hide a small graph's
-    solve); elsewhere it is the process's `ru_maxrss`."""
-    from threadpoolctl import threadpool_limits
-
-    graph = load_graph(graph_name, data)
-    method = get_method(method_name)
-    config = method.config(json.loads(overrides))
-    with threadpool_limits(1):
-        resettable = reset_peak_rss()
-        before = proc_status_mb("VmRSS") if resettable else None
-        if before is None:
-            before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        method.solve(graph, config)
-    peak = proc_status_mb("VmHWM") if resettable else None
-    if peak is None:
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"peak_mb": peak, "before_mb": before}))
 
 
 def bench_graph(
@@ -329,7 +259,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     metrics: dict[str, Metric] = {}
     sources = {}
     with threadpool_limits(1):
-        meta = run_metadata({
+        meta = bench_metadata({
             "repeats": args.repeats, "warmup": 1, "statistic": "median", "blas_pinned": 1,
             "contenders": [dataclasses.asdict(c) for c in contenders],
             "linear_best_config": dataclasses.asdict(get_method("linear-best").config()),
@@ -360,12 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--current", metavar="RESULT",
                         help="with --compare: compare this result file instead of running")
     parser.add_argument("--tolerance", type=float, default=TOLERANCE)
-    parser.add_argument("--child", nargs=3, metavar=("GRAPH", "METHOD", "OVERRIDES"),
-                        help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.child:
-        child(args.child[0], args.child[1], args.child[2], Path(args.data))
-        return 0
     if args.repeats < 5:
         print("bench: --repeats below 5 gives unstable medians", file=sys.stderr)
     if args.current:

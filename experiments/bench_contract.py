@@ -9,18 +9,14 @@ in the same process (`city10000.ratio.gtsam_lm_over_linear_best`). `unit` is "s"
 `compare(current, baseline, tolerance)` lists the figures of unit "ratio" (speed ratios and
 f/f*: both machine-independent) that are worse than the baseline's by more than `tolerance`
 (relative, in the figure's `better` direction). Times in seconds are not compared by default:
-they depend on the machine and its load.
+they depend on the machine and its load. A result's `meta` (where it ran) is
+`experiments.environment.bench_metadata`'s.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import platform
-import subprocess
-import time
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Literal
 
@@ -101,44 +97,3 @@ def compare(
         if change > tolerance:
             out.append(Regression(key, base.value, cur.value, change))
     return out
-
-
-def _version(dist: str) -> str:
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return "not installed"
-
-
-def git_commit(root: Path) -> str:
-    """The commit of the working tree (with "+dirty" when it has changes), or "unknown"."""
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return rev + ("+dirty" if dirty else "")
-
-
-def run_metadata(extra: dict[str, Any]) -> dict[str, Any]:
-    """Versions, machine, BLAS threads (as threadpoolctl reports them), commit, plus `extra`."""
-    from threadpoolctl import threadpool_info
-
-    from linslam.linear.sparse_solve import cholmod_available
-
-    return {
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "commit": git_commit(Path(__file__).resolve().parent.parent),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "load_average": list(os.getloadavg()),
-        "versions": {d: _version(d) for d in
-                     ("numpy", "scipy", "gtsam", "scikit-sparse", "threadpoolctl", "psutil")},
-        "cholmod_available": cholmod_available(),
-        "blas": [{"api": p.get("internal_api"), "threads": p.get("num_threads"),
-                  "library": p.get("filepath")} for p in threadpool_info()],
-        **extra,
-    }

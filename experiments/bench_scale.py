@@ -1,76 +1,60 @@
-"""Scaling benchmark: time and peak memory against poses, each run in a fresh child process.
+"""Scaling record: time and peak memory against poses, each run in a fresh child process.
 
-`python -m experiments.bench_scale [--sizes 1000 10000 ...] [--methods linear-best ...]
-[--ekf-sizes 250 500 ...] [--blas-threads T] [--out FILE.json]` generates Manhattan-like
-graphs (seed 0, the generator's defaults: the world grows with n and loop closures are capped
-near M3500's density) and runs each method once per size in a child process with BLAS pinned
-to T threads (default 1), recording the generation time, the solve's wall time and phases,
-and the child's peak RSS. A child that fails (out of memory, the EKF refusing a state too
-large) is a row with its error. The log-log slope of time against poses is fitted per method
-over the sizes that ran. The machine is shared with other work: single runs at large n are noisy.
+`python -m experiments.bench_scale` regenerates experiments/results/bench_scale.json's plan
+with its defaults: Manhattan-like graphs of `SIZES` poses (seed 0, the generator's defaults:
+the world grows with n and loop closures are capped near M3500's density) for linear-best and
+linear-paper, and the EKF at `EKF_SIZES`, one load and solve per child process
+(`experiments.measure.fresh_solve`) with BLAS pinned to one thread. Other plans are a call of
+`scale(...)` (other sizes, methods, BLAS threads; see experiments/results/README.md). Each row
+records the generation time, the solve's wall time and phases, and the child's peak RSS (the
+process's `ru_maxrss` before and after the solve); a child that fails (out of memory, the EKF
+refusing a state too large) is a row with its error. The log-log slope of time against poses
+is fitted per method over the sizes that ran. The `scaling` experiment config
+(`linslam run experiments/configs/scaling.toml`) is the report's view of the same question.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import resource
-import subprocess
-import sys
-import time
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from experiments.measure import SolveRequest, fresh_solve
 from linslam.io.atomic import atomic_write
 
 SIZES = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
 EKF_SIZES = (250, 500, 1_000, 2_000, 3_000, 4_000)
+METHODS = ("linear-best", "linear-paper")
+TIMEOUT_S = 1800.0
+"""Seconds a child may run before it is killed (a "timeout" row)."""
+OUT = Path(__file__).resolve().parent / "results" / "bench_scale.json"
 
 
-def child(n: int, method_name: str, blas_threads: int = 1) -> dict[str, Any]:
-    """One generation and one solve in this process (the `--child` mode)."""
-    from threadpoolctl import threadpool_limits
+def method_label(method: str, blas_threads: int) -> str:
+    """The row's `method`: the name, with the BLAS threads when more than one."""
+    return method if blas_threads == 1 else f"{method} ({blas_threads} BLAS threads)"
 
-    from datasets.manhattan import ManhattanConfig, generate_manhattan
-    from linslam.cost import graph_cost
-    from linslam.methods import get_method
-    from linslam.metrics import trajectory_error
 
-    t = time.perf_counter()
-    graph = generate_manhattan(ManhattanConfig(n_poses=n), 0)
-    gen_s = time.perf_counter() - t
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    method = get_method(method_name)
-    with threadpool_limits(blas_threads):
-        t = time.perf_counter()
-        est = method.solve(graph, method.config())
-        total = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    assert graph.truth is not None
+def run_child(n: int, method: str, timeout: float = TIMEOUT_S,
+              blas_threads: int = 1) -> dict[str, Any]:
+    """One row: a Manhattan-like graph of n poses and one solve, in a fresh process."""
+    label = method_label(method, blas_threads)
+    figures = fresh_solve(SolveRequest(f"manhattan-{n}", method, {}, None, blas_threads,
+                                       reset_peak=False), timeout=timeout)
+    if figures["status"] != "ok":
+        return {"n": n, "method": label, "status": figures["status"], "error": figures["error"]}
     return {
-        "n": n, "method": method_name, "edges": graph.n_edges,
-        "edges_per_pose": graph.n_edges / n, "generate_s": gen_s, "total_s": total,
-        "setup_s": est.setup_s, "solve_s": est.solve_s, "phases": est.phases or {},
-        "peak_rss_mb": peak, "rss_before_solve_mb": before,
-        "cost": graph_cost(graph, est.poses),
-        "ate_truth_m": trajectory_error(est.poses, graph.truth).ate_rmse, "status": "ok",
+        "n": n, "method": label, "edges": figures["edges"],
+        "edges_per_pose": figures["edges"] / n, "generate_s": figures["load_s"],
+        "total_s": figures["total_s"], "setup_s": figures["setup_s"],
+        "solve_s": figures["solve_s"], "phases": figures["phases"],
+        "peak_rss_mb": figures["peak_mb"], "rss_before_solve_mb": figures["before_mb"],
+        "cost": figures["cost"], "ate_truth_m": figures["ate_truth_m"], "status": "ok",
         "blas_threads": blas_threads,
     }
-
-
-def run_child(n: int, method: str, timeout: float, blas_threads: int = 1) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "experiments.bench_scale", "--child", str(n), method,
-           "--blas-threads", str(blas_threads)]
-    try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"n": n, "method": method, "status": "timeout", "error": f"> {timeout:g} s"}
-    if out.returncode != 0:
-        lines = (out.stderr.strip() or out.stdout.strip() or "killed").splitlines()
-        return {"n": n, "method": method, "status": "failed",
-                "error": f"exit {out.returncode}: {lines[-1] if lines else ''}"}
-    return dict(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
 def loglog_slope(rows: list[dict[str, Any]]) -> float | None:
@@ -83,36 +67,30 @@ def loglog_slope(rows: list[dict[str, Any]]) -> float | None:
     return float(np.polyfit(x, y, 1)[0])
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
-    parser.add_argument("--methods", nargs="+", default=["linear-best", "linear-paper"])
-    parser.add_argument("--ekf-sizes", type=int, nargs="*", default=list(EKF_SIZES))
-    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per child")
-    parser.add_argument("--out", help="write the rows and slopes as JSON here")
-    parser.add_argument("--blas-threads", type=int, default=1,
-                        help="BLAS threads of each child (1: comparable across methods; CHOLMOD's "
-                             "supernodal factorization uses BLAS above 60,000 unknowns)")
-    parser.add_argument("--child", nargs=2, metavar=("N", "METHOD"), help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.child:
-        print(json.dumps(child(int(args.child[0]), args.child[1], args.blas_threads)))
-        return 0
-    plan = [(n, m) for m in args.methods for n in args.sizes]
-    plan += [(n, "ekf") for n in args.ekf_sizes]
+def slopes(rows: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The log-log slope of each method's rows."""
+    return {m: loglog_slope([r for r in rows if r["method"] == m])
+            for m in dict.fromkeys(r["method"] for r in rows)}
+
+
+def scale(sizes: Sequence[int] = SIZES, methods: Sequence[str] = METHODS,
+          ekf_sizes: Sequence[int] = EKF_SIZES, blas_threads: int = 1,
+          timeout: float = TIMEOUT_S, out: str | Path | None = None) -> dict[str, Any]:
+    """Run the plan, one JSON line per row on stdout; {"rows", "slopes"}, also written to `out`
+    after every row (so a long run can be read while it goes; None: not written)."""
+    plan = [(n, m) for m in methods for n in sizes] + [(n, "ekf") for n in ekf_sizes]
     rows: list[dict[str, Any]] = []
+    result: dict[str, Any] = {"rows": rows, "slopes": {}}
     for n, method in plan:
-        row = run_child(n, method, args.timeout, args.blas_threads)
+        row = run_child(n, method, timeout, blas_threads)
         rows.append(row)
         print(json.dumps(row), flush=True)
-        if args.out:  # after every row, so a long run can be read while it goes
-            result = {"rows": rows, "slopes": {
-                m: loglog_slope([r for r in rows if r["method"] == m])
-                for m in {r["method"] for r in rows}}}
-            with atomic_write(args.out) as fh:
+        result["slopes"] = slopes(rows)
+        if out is not None:
+            with atomic_write(out) as fh:
                 json.dump(result, fh, indent=1)
-    return 0
+    return result
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    scale(out=OUT)

@@ -1,8 +1,12 @@
-"""What a results folder records about where it ran: `env.json` and the git commit.
+"""The one recorder of where a measurement ran: a results folder's `env.json`, and the
+`meta` of a benchmark result.
 
-Package versions, Python, CPU, the BLAS/OpenMP libraries loaded with their thread counts
-(threadpoolctl), the thread-count environment variables, CHOLMOD availability, and the commit
-of the code with whether the working tree had uncommitted changes to tracked files.
+`environment()` (env.json): package versions, Python, CPU, the BLAS/OpenMP libraries loaded
+with their thread counts (threadpoolctl), the thread-count environment variables, CHOLMOD
+availability, and the commit of the code with whether the working tree had uncommitted changes
+to tracked files. `bench_metadata(extra)` (the `meta` of `python -m experiments.bench`): date,
+commit ("+dirty" with any change, untracked files included), Python, platform, cores, load
+average, the benchmark's package versions, CHOLMOD, the BLAS pools, plus `extra`.
 """
 
 from __future__ import annotations
@@ -64,8 +68,9 @@ def blas_threads() -> int | None:
     return max(counts) if counts else None
 
 
-def git_state(root: Path | None = None) -> dict[str, Any]:
-    """{"commit", "dirty", "branch"} of the code's repository (None values outside git)."""
+def git_state(root: Path | None = None, untracked: bool = False) -> dict[str, Any]:
+    """{"commit", "dirty", "branch"} of the code's repository (None values outside git);
+    `dirty` counts changes to tracked files, and untracked files too with `untracked`."""
     root = root or Path(__file__).resolve().parents[1]
 
     def git(*args: str) -> str | None:
@@ -77,7 +82,8 @@ def git_state(root: Path | None = None) -> dict[str, Any]:
         return out.stdout.strip()
 
     commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    status = git("status", "--porcelain", *(() if untracked else ("--untracked-files=no",))) \
+        if commit else None
     return {"commit": commit, "dirty": bool(status) if status is not None else None,
             "branch": git("rev-parse", "--abbrev-ref", "HEAD") if commit else None}
 
@@ -102,4 +108,37 @@ def environment() -> dict[str, Any]:
         "thread_pools": blas_info(),
         "thread_variables": {k: os.environ.get(k) for k in THREAD_VARIABLES},
         "git": git_state(),
+    }
+
+
+BENCH_PACKAGES = ("numpy", "scipy", "gtsam", "scikit-sparse", "threadpoolctl", "psutil")
+"""The packages whose versions a benchmark result records."""
+
+
+def commit_label(root: Path | None = None) -> str:
+    """The commit of the working tree ("+dirty" when it has any change, untracked files
+    included), or "unknown" outside git."""
+    state = git_state(root, untracked=True)
+    if state["commit"] is None or state["dirty"] is None:
+        return "unknown"
+    return state["commit"] + ("+dirty" if state["dirty"] else "")
+
+
+def bench_metadata(extra: dict[str, Any]) -> dict[str, Any]:
+    """A benchmark result's `meta`: date, commit, Python, machine, load, versions, CHOLMOD,
+    BLAS threads (as threadpoolctl reports them), plus `extra`."""
+    from threadpoolctl import threadpool_info
+
+    return {
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": commit_label(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "load_average": list(os.getloadavg()),
+        "versions": {d: _version(d) or "not installed" for d in BENCH_PACKAGES},
+        "cholmod_available": cholmod_available(),
+        "blas": [{"api": p.get("internal_api"), "threads": p.get("num_threads"),
+                  "library": p.get("filepath")} for p in threadpool_info()],
+        **extra,
     }

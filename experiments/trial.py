@@ -13,6 +13,9 @@ there is one (`reference = "truth"`), else against the optimum (`reference = "op
 both, the optimum's trajectory metrics are the `opt_` columns. The optimum's caveats (an
 unusable cache entry, an estimate below the cached f*, which makes it recompute the optimum with
 LM from that estimate as one more start) are `linslam: warning:` lines on stderr.
+
+Graphs are loaded and memory is read by `experiments.measure` (`peak_rss_mb`: the process's
+peak RSS, before the graph is built and after the trial).
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ import json
 import math
 import os
 import re
-import resource
 import sys
 import tempfile
 import time
@@ -32,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from experiments.measure import generated_graph, peak_rss_mb, read_graph_file
+from experiments.measure import resolve_file as resolve_file
 from experiments.spec import GraphSpec, Trial
 from linslam.errors import InputError, LinslamError
 from linslam.graph import EdgeKind, PoseGraph
@@ -45,18 +49,6 @@ SHARED_OPTIMUM_KEYS = frozenset({"f", "f_star", "f_ratio", "optimum_start", "fla
 metrics become `opt_<key>` columns beside the truth's."""
 
 
-def resolve_file(name: str) -> Path:
-    """A real graph file: a bare name (no folder, "intel.g2o") in the data directory only, so a
-    file of that name in the current folder never shadows the data set; any other path
-    ("./intel.g2o", "maps/intel.g2o", absolute) as given."""
-    # the text, not the Path: Path("./intel.g2o") forgets the "./" that makes it explicit
-    if "/" in name or os.sep in name:
-        return Path(name).expanduser()
-    from datasets.registry import data_dir
-
-    return Path(data_dir()) / name
-
-
 def warn_on_stderr(message: str) -> None:
     """One `linslam: warning:` line on stderr (from whichever process runs the trial)."""
     print("linslam: warning: " + " ".join(message.split()), file=sys.stderr, flush=True)
@@ -65,17 +57,9 @@ def warn_on_stderr(message: str) -> None:
 def build_graph(spec: GraphSpec, seed: int) -> PoseGraph:
     """The input graph of a trial."""
     if spec.file is not None:
-        from linslam.io import read_graph
-
-        path = resolve_file(spec.file)
-        if not path.exists():
-            raise InputError("data set file not found (run `linslam datasets fetch`)",
-                             source=str(path))
-        return read_graph(path)
-    from datasets.generate import config_from_cli, generate
-
+        return read_graph_file(resolve_file(spec.file))
     assert spec.kind is not None
-    return generate(config_from_cli(kind=spec.kind, seed=seed, **dict(spec.options)))
+    return generated_graph(spec.kind, seed, **dict(spec.options))
 
 
 def graph_stem(trial: Trial) -> str:
@@ -84,12 +68,6 @@ def graph_stem(trial: Trial) -> str:
                "options": dict(trial.graph.options), "seed": trial.seed}
     digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:8]
     return f"{re.sub(r'[^A-Za-z0-9._=,+-]', '_', trial.graph.label)}-{trial.seed}-{digest}"
-
-
-def _rss_mb() -> float:
-    """Peak resident set size of this process so far, MB."""
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
 
 
 def _scalar(v: Any) -> Any:
@@ -209,7 +187,7 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
     record: dict[str, Any] = {"schema": SCHEMA, "trial_id": trial.trial_id, "row": row,
                               "trial": trial.describe(), "traceback": None, "pid": os.getpid()}
     files: dict[str, str] = {}
-    row.update(status="failed", error=None, estimate_file=None, base_rss_mb=_rss_mb())
+    row.update(status="failed", error=None, estimate_file=None, base_rss_mb=peak_rss_mb())
     try:
         with threadpool_limits(limits=blas_limit):
             row["blas_threads"] = blas_threads()
@@ -247,7 +225,7 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
         row["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
         record["traceback"] = traceback.format_exc()
     row["trial_s"] = time.perf_counter() - start
-    row["peak_rss_mb"] = _rss_mb() if trial.timing else None
+    row["peak_rss_mb"] = peak_rss_mb() if trial.timing else None
     if not trial.timing:
         row["base_rss_mb"] = None
     return {"record": record, "files": files}

@@ -2,19 +2,52 @@
 
 A generator produces true poses and the pose pairs that are measured (the odometry chain and its
 loop closures); `assemble` composes the true relative poses, draws the noise and labels the
-edges, all vectorised. Edges are ordered as a front-end emits them: by the later pose, the
-odometry edge that reaches it first, then its loop closures (earlier pose i < later pose j).
+edges, all vectorised; `generate_graph` runs the three steps on their own random streams. Edges
+are ordered as a front-end emits them: by the later pose, the odometry edge that reaches it
+first, then its loop closures (earlier pose i < later pose j). What the generators' configs
+share (the noise field, the pose-count check) is here too.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from datasets.noise import NoiseModel
 from linslam import se2
+from linslam.errors import InputError
 from linslam.graph import EdgeKind, PoseGraph
 from linslam.types import FloatArray, IntArray
+
+
+class GeneratorConfig(Protocol):
+    """What `generate_graph` needs of a generator's config."""
+
+    @property
+    def n_poses(self) -> int: ...
+
+    @property
+    def noise(self) -> NoiseModel: ...
+
+
+C = TypeVar("C", bound=GeneratorConfig)
+
+
+def noise_field(sigma_x: float, sigma_y: float, sigma_theta: float) -> Any:
+    """A config's `noise` field defaulting to Gaussian noise of these sigmas."""
+    return dataclasses.field(
+        default_factory=lambda: NoiseModel.from_sigmas(sigma_x, sigma_y, sigma_theta)
+    )
+
+
+def check_n_poses(generator: str, config: GeneratorConfig) -> None:
+    """An `InputError` for a graph of fewer than two poses."""
+    if config.n_poses < 2:
+        raise InputError(f"{generator}: n_poses must be >= 2, got {config.n_poses}")
 
 
 def streams(seed: int, count: int) -> list[np.random.Generator]:
@@ -87,3 +120,19 @@ def assemble(
         kind=kind,
         name=name,
     )
+
+
+def generate_graph(
+    generator: str,
+    config: C,
+    seed: int,
+    trajectory: Callable[[C, np.random.Generator], FloatArray],
+    loop_closures: Callable[[FloatArray, C, np.random.Generator], tuple[IntArray, IntArray]],
+) -> PoseGraph:
+    """The graph of `trajectory`'s true poses and `loop_closures`' pairs, named
+    "GENERATOR(seed=S)": the trajectory, the closures and the noise each draw from their own
+    stream of `seed` (`streams(seed, 3)`, in that order)."""
+    rng_path, rng_loops, rng_noise = streams(seed, 3)
+    truth = trajectory(config, rng_path)
+    loop_i, loop_j = loop_closures(truth, config, rng_loops)
+    return assemble(truth, loop_i, loop_j, config.noise, rng_noise, f"{generator}(seed={seed})")

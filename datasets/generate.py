@@ -30,7 +30,6 @@ from datasets.outliers import OutlierConfig, OutlierPolicy, inject_outliers
 from linslam import se2
 from linslam.config import check_fields, field_types
 from linslam.errors import InputError
-from linslam.geo import HANGZHOU
 from linslam.graph import MAX_INFORMATION_CONDITION, EdgeKind, PoseGraph
 from linslam.spanning import spanning_tree_guess
 
@@ -57,6 +56,16 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, str]] = {
     "keyframe_hz": (1e-6, 1e6, "Hz", "pose rate"),
     "gps_rate_hz": (1e-9, 1e6, "Hz", "GPS rate"),
 }
+
+
+GPS_OPTIONS: dict[str, str] = {
+    "gps_every": "every", "gps_rate_hz": "rate_hz", "keyframe_hz": "keyframe_hz",
+    "gps_sigma": "sigma_m", "gps_dropout": "dropout", "gps_multipath_prob": "multipath_prob",
+    "gps_multipath_m": "multipath_m", "gps_origin_lat": "origin_lat",
+    "gps_origin_lon": "origin_lon", "gps_error": "error", "gps_bias_sigma": "bias_sigma_m",
+    "gps_tau": "tau_s",
+}
+"""Generator option -> the `GpsConfig` field it sets (one option per field)."""
 
 
 def option_name(field: str) -> str:
@@ -122,30 +131,32 @@ class GenerateConfig:
     lc_prob: float | None = None
     """Manhattan only: probability of a loop closure at distance 0 (default 0.11, M3500's);
     small values (0.002) give few closures and strong drift, the setting where GPS matters."""
+    # The GPS options are `GpsConfig`'s fields under the names configs and the command line
+    # use (`GPS_OPTIONS`), with its defaults; see `datasets.gps` for what each means.
     gps_every: int | None = None
-    """A GPS fix at every k-th pose; None (and no gps_rate_hz): no GPS."""
-    gps_rate_hz: float | None = None
-    """GPS rate in Hz on the pose timeline instead of gps_every."""
-    keyframe_hz: float = 1.0
-    """Pose (keyframe) rate in Hz, for gps_rate_hz."""
-    gps_sigma: float = 1.0
-    """GPS error sigma per horizontal axis, metres."""
-    gps_dropout: float = 0.0
-    """Probability that a scheduled GPS fix is missing."""
-    gps_multipath_prob: float = 0.0
-    """Probability that a GPS fix carries a multipath offset."""
-    gps_multipath_m: float = 20.0
-    """Length of a multipath offset, metres."""
-    gps_origin_lat: float = HANGZHOU[0]
-    """Latitude of the world origin, degrees."""
-    gps_origin_lon: float = HANGZHOU[1]
-    """Longitude of the world origin, degrees."""
-    gps_error: GpsError = "white"
-    """GPS error model: "white" or "gauss-markov" (a time-correlated bias, `datasets.gps`)."""
-    gps_bias_sigma: float = 2.0
-    """Standard deviation of the Gauss-Markov bias per axis, metres."""
-    gps_tau: float = 60.0
-    """Time constant of the Gauss-Markov bias, seconds (pose k at k / keyframe_hz)."""
+    """GpsConfig.every; None (and no gps_rate_hz): no GPS."""
+    gps_rate_hz: float | None = GpsConfig.rate_hz
+    """GpsConfig.rate_hz: GPS rate in Hz on the pose timeline instead of gps_every."""
+    keyframe_hz: float = GpsConfig.keyframe_hz
+    """GpsConfig.keyframe_hz: pose (keyframe) rate in Hz, for gps_rate_hz."""
+    gps_sigma: float = GpsConfig.sigma_m
+    """GpsConfig.sigma_m: GPS error sigma per horizontal axis, metres."""
+    gps_dropout: float = GpsConfig.dropout
+    """GpsConfig.dropout: probability that a scheduled GPS fix is missing."""
+    gps_multipath_prob: float = GpsConfig.multipath_prob
+    """GpsConfig.multipath_prob: probability that a GPS fix carries a multipath offset."""
+    gps_multipath_m: float = GpsConfig.multipath_m
+    """GpsConfig.multipath_m: length of a multipath offset, metres."""
+    gps_origin_lat: float = GpsConfig.origin_lat
+    """GpsConfig.origin_lat: latitude of the world origin, degrees."""
+    gps_origin_lon: float = GpsConfig.origin_lon
+    """GpsConfig.origin_lon: longitude of the world origin, degrees."""
+    gps_error: GpsError = GpsConfig.error
+    """GpsConfig.error: "white" or "gauss-markov" (a time-correlated bias)."""
+    gps_bias_sigma: float = GpsConfig.bias_sigma_m
+    """GpsConfig.bias_sigma_m: Gauss-Markov bias sigma per axis, metres."""
+    gps_tau: float = GpsConfig.tau_s
+    """GpsConfig.tau_s: Gauss-Markov time constant, seconds (pose k at k / keyframe_hz)."""
     outliers: float | None = None
     """Outlier ratio (false loop closures per loop closure, see outlier_ratio_of)."""
     outlier_count: int | None = None
@@ -209,20 +220,8 @@ class GenerateConfig:
         """The GPS synthesis config, or None without GPS."""
         if self.gps_every is None and self.gps_rate_hz is None:
             return None
-        return GpsConfig(
-            every=self.gps_every,
-            rate_hz=self.gps_rate_hz,
-            keyframe_hz=self.keyframe_hz,
-            sigma_m=self.gps_sigma,
-            dropout=self.gps_dropout,
-            multipath_prob=self.gps_multipath_prob,
-            multipath_m=self.gps_multipath_m,
-            origin_lat=self.gps_origin_lat,
-            origin_lon=self.gps_origin_lon,
-            error=self.gps_error,
-            bias_sigma_m=self.gps_bias_sigma,
-            tau_s=self.gps_tau,
-        )
+        return GpsConfig(**{field: getattr(self, option)
+                            for option, field in GPS_OPTIONS.items()})
 
     def outlier_config(self) -> OutlierConfig | None:
         """The outlier injection config, or None without outliers."""

@@ -23,17 +23,18 @@ about 0.08 m and 0.08 rad, far more than its residuals show.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from datasets.assemble import (
     FloatArray,
     IntArray,
-    assemble,
+    check_n_poses,
     close_pairs,
+    generate_graph,
     nearest_per_later,
-    streams,
+    noise_field,
 )
 from datasets.noise import NoiseModel
 from linslam.errors import InputError
@@ -76,14 +77,11 @@ class IntelConfig:
     """Probability that a pose with an earlier pose in range gets a loop closure."""
     lc_min_gap: int = 10
     """Loop closures skip the last `lc_min_gap - 1` poses."""
-    noise: NoiseModel = field(
-        default_factory=lambda: NoiseModel.from_sigmas(0.015, 0.015, 0.005)
-    )
+    noise: NoiseModel = noise_field(0.015, 0.015, 0.005)
     """Noise on every edge (odometry and loop closures)."""
 
     def __post_init__(self) -> None:
-        if self.n_poses < 2:
-            raise InputError(f"intel: n_poses must be >= 2, got {self.n_poses}")
+        check_n_poses("intel", self)
         if not (self.ring_size > 4 and self.door_spacing > 0 and self.step_mean > 0):
             raise InputError("intel: need ring_size > 4, door_spacing > 0, step_mean > 0")
         if not 0 < self.room_depth[0] <= self.room_depth[1]:
@@ -223,8 +221,4 @@ def loop_closures(
 
 def generate_intel(config: IntelConfig | None = None, seed: int = 0) -> PoseGraph:
     """An Intel-like graph with truth and edge labels, deterministic per seed."""
-    config = config or IntelConfig()
-    rng_drive, rng_loops, rng_noise = streams(seed, 3)
-    truth = drive(config, rng_drive)
-    loop_i, loop_j = loop_closures(truth, config, rng_loops)
-    return assemble(truth, loop_i, loop_j, config.noise, rng_noise, f"intel(seed={seed})")
+    return generate_graph("intel", config or IntelConfig(), seed, drive, loop_closures)

@@ -24,12 +24,19 @@ its actual noise; ours are the inverse covariance of the noise drawn.)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from datasets.assemble import FloatArray, IntArray, assemble, close_pairs, streams
+from datasets.assemble import (
+    FloatArray,
+    IntArray,
+    check_n_poses,
+    close_pairs,
+    generate_graph,
+    noise_field,
+)
 from datasets.noise import NoiseModel
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
@@ -93,14 +100,11 @@ class ManhattanConfig:
     are never thinned."""
     lc_min_gap: int = 4
     """Loop closures skip the last `lc_min_gap - 1` poses (M3500's shortest closure spans 4)."""
-    noise: NoiseModel = field(
-        default_factory=lambda: NoiseModel.from_sigmas(0.0224, 0.0224, 0.0224)
-    )
+    noise: NoiseModel = noise_field(0.0224, 0.0224, 0.0224)
     """Noise on every edge (odometry and loop closures)."""
 
     def __post_init__(self) -> None:
-        if self.n_poses < 2:
-            raise InputError(f"manhattan: n_poses must be >= 2, got {self.n_poses}")
+        check_n_poses("manhattan", self)
         if not self.step > 0 or self.block < 1:
             raise InputError("manhattan: need step > 0 and block >= 1")
         if self.world_size is not None and self.world_size < 2 * self.step * self.block:
@@ -253,8 +257,4 @@ def closures_by_cells(
 
 def generate_manhattan(config: ManhattanConfig | None = None, seed: int = 0) -> PoseGraph:
     """A Manhattan-like graph with truth and edge labels, deterministic per seed."""
-    config = config or ManhattanConfig()
-    rng_walk, rng_loops, rng_noise = streams(seed, 3)
-    truth = walk(config, rng_walk)
-    loop_i, loop_j = loop_closures(truth, config, rng_loops)
-    return assemble(truth, loop_i, loop_j, config.noise, rng_noise, f"manhattan(seed={seed})")
+    return generate_graph("manhattan", config or ManhattanConfig(), seed, walk, loop_closures)

@@ -10,9 +10,9 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from experiments.results import SECTIONS
 from experiments.spec import (
     DEFAULT_PART,
-    SECTIONS,
     ExperimentSpec,
     GraphSpec,
     MethodSpec,

@@ -56,6 +56,11 @@ import pandas as pd
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 
+SECTIONS = ("reproduce", "ablate-thresholds", "ablate-gps-triangles", "knobs", "noise",
+            "outliers", "scaling", "initialization", "real")
+"""Report section kinds a config may name (the `section` of spec.json and of every row); each
+has its builder and title in `reports.sections.CATALOGUE`, which names exactly these."""
+
 SCHEMA = 2
 """Version of the trial record; records of another version are run again."""
 

@@ -2,7 +2,7 @@
 
 ```toml
 name = "noise"                    # default: the file's stem
-section = "noise"                 # report section: see SECTIONS
+section = "noise"                 # report section: experiments.results.SECTIONS
 description = "one line for the report"
 seeds = [0, 1, 2]                 # one graph per seed for generated kinds (default [0])
 timing = false                    # true: trials run serially, each in a fresh child process
@@ -82,10 +82,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 Variant = Literal["full", "quick"]
-
-SECTIONS = ("reproduce", "ablate-thresholds", "ablate-gps-triangles", "knobs", "noise",
-            "outliers", "scaling", "initialization", "real")
-"""Report section kinds a config may name."""
 
 DEFAULT_PART = "main"
 """The `part` of every trial of a config without [[parts]]."""
@@ -198,7 +194,7 @@ class ExperimentSpec:
     parts: tuple[PartSpec, ...]
     """The sub-experiments (one, "main", without [[parts]])."""
     section: str = ""
-    """Report section kind (one of SECTIONS), "" when not given."""
+    """Report section kind (one of `experiments.results.SECTIONS`), "" when not given."""
     description: str = ""
     """One line for the report."""
     source: str = ""

@@ -16,17 +16,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from experiments.results import stale_results
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 from reports.claims import Claim
 from reports.data import MAX_LISTED, Results, load_results, one_line, safe_name
 from reports.html import markdown_to_html
-from reports.sections import Context, Section, build_section
+from reports.sections import Context, Section, build_section, report_order
 from reports.tables import Statistic, md_cell
-
-SECTION_ORDER = ("reproduce", "knobs", "ablate-thresholds", "ablate-gps-triangles", "noise",
-                 "outliers", "scaling", "initialization", "real")
-"""Order of the sections in a report of several results folders."""
 
 
 def results_folders(path: str | Path) -> list[Path]:
@@ -57,8 +54,6 @@ def _object(value: object) -> dict[str, Any]:
 
 def provenance(results: Results) -> str:
     """Where the numbers come from: config, variant, commit, environment, missing trials."""
-    from experiments.results import stale_results
-
     rows = results.rows
     lines = [f"Results folder `{results.folder}`: {len(rows)} trials"
              + (f" ({int((rows['status'] == 'failed').sum())} failed)" if "status" in rows
@@ -161,8 +156,7 @@ def build_report(results_dir: str | Path, report_dir: str | Path,
     for results in loaded:
         prefix = safe_name(results.name or results.folder.name)
         sections.append((results, build_section(Context(results, out, prefix, statistic))))
-    order = {kind: k for k, kind in enumerate(SECTION_ORDER)}
-    sections.sort(key=lambda rs: order.get(rs[0].section, len(order)))
+    sections.sort(key=lambda rs: report_order(rs[0].section))
     claims = [c for _, s in sections for c in s.claims]
     title = sections[0][0].name if len(sections) == 1 else one_line(Path(results_dir).name)
     md = [f"# linslam report: {title}",

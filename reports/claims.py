@@ -1,6 +1,7 @@
 """The paper's claims C1-C5 as hypotheses with verdicts computed by stated rules.
 
-Each `judge_cN(rows)` takes the rows of its `reproduce` part and returns a `Claim`: the
+Each `judge_cN(rows)` takes the rows of its `reproduce` part (`reports.sections.reproduce.PARTS`
+pairs each part name with its judge) and returns a `Claim`: the
 hypothesis, the rule (stated in full, so a reader can recompute the verdict from the table),
 the verdict and the evidence in one line. A part without usable rows gets the verdict
 "no data", never a guess. Thresholds are module constants so the rules in the report and the
@@ -9,7 +10,6 @@ code are the same.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -230,8 +230,3 @@ def judge_c5(rows: pd.DataFrame) -> Claim:
                         "not supported" if better == 0 else "mixed")
     return Claim("C5", C5_HYPOTHESIS, C5_RULE, verdict, "; ".join(parts))
 
-
-JUDGES: dict[str, Callable[[pd.DataFrame], Claim]] = {
-    "c1": judge_c1, "c2": judge_c2, "c3": judge_c3, "c4": judge_c4, "c5": judge_c5,
-}
-"""Part name -> its judge."""

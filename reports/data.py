@@ -1,7 +1,8 @@
 """What a report reads from a results folder: the rows, the spec, saved estimates and truths.
 
-Rows are rebuilt from the trial files, each checked by the runner's `read_trial` and typed by
-its `frame_of` (a `results.csv` that is older than the trials is never read). Estimates are the
+Rows are rebuilt from the trial files, each checked by `experiments.results.read_trial` and typed
+by its `frame_of` (a `results.csv` that is older than the trials is never read); that module,
+the record schema, is all this package imports of `experiments`. Estimates are the
 trials' `.g2o` files (vertex poses = the estimate, edges = the input graph), truths the
 generated graphs' truth CSV under `graphs/`, optima the best-known optimum CSV beside them;
 each row names its files (`estimate_file`, `truth_file`, `optimum_file`).
@@ -25,15 +26,13 @@ from typing import Any, TypeVar
 import numpy as np
 import pandas as pd
 
+from experiments.results import FILE_KEYS, frame_of, read_trial, trial_json
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.types import FloatArray
 
 _T = TypeVar("_T")
 
-
-FILE_KEYS = ("estimate_file", "truth_file", "labels_file", "optimum_file")
-"""Row keys naming a file of the results folder (relative to it)."""
 
 IDENTITY_KEYS = ("trial_id", "experiment", "part", "graph", "method", "seed", "status")
 """Row keys a usable trial must have a value for."""
@@ -49,7 +48,7 @@ class Results:
     folder: Path
     """The results directory."""
     rows: pd.DataFrame
-    """One row per usable trial (the runner's tidy columns)."""
+    """One row per usable trial (the tidy columns of `experiments.results`)."""
     spec: dict[str, Any]
     """The resolved experiment (`spec.json`): name, section, description, parts."""
     damaged: dict[str, str] = field(default_factory=dict)
@@ -83,15 +82,13 @@ def one_line(value: object) -> str:
 
 
 def load_results(folder: str | Path) -> Results:
-    """The usable trials (rows typed as the runner's `frame_of` types them), the resolved spec,
+    """The usable trials (rows typed as `frame_of` types them), the resolved spec,
     and the damaged trials with their reasons.
 
     A trial file the runner would run again (`read_trial` refuses it) is damaged; so is a row
     that names a file outside the folder (never read) or holds a value of the wrong type.
     Trials without a trial file are in `rows.attrs["missing"]`.
     """
-    from experiments.results import frame_of, trial_json
-
     path = Path(folder)
     if not (path / "trials").is_dir():
         raise InputError("not a results folder (no trials/; run `linslam run` first)",
@@ -130,8 +127,6 @@ def load_results(folder: str | Path) -> Results:
 
 def _usable_row(folder: Path, trial_id: str) -> tuple[dict[str, Any] | None, str]:
     """The trial's row when the report can use it, else (None, why not)."""
-    from experiments.results import read_trial, trial_json
-
     file = trial_json(folder, trial_id)
     if inside(folder, str(file.relative_to(folder))) is None:
         return None, "the trial file links out of the results folder (not read)"
@@ -140,7 +135,7 @@ def _usable_row(folder: Path, trial_id: str) -> tuple[dict[str, Any] | None, str
         return None, reason
     try:
         record = read_trial(folder, trial_id)
-    except (TypeError, ValueError, OSError) as err:  # a record the runner's check trips on
+    except (TypeError, ValueError, OSError) as err:  # a record `read_trial` trips on
         return None, f"unreadable trial record ({one_line(err)})"
     if record is None:
         return None, "not a complete trial record (`linslam run` runs it again)"
@@ -175,8 +170,6 @@ def _trial_ids(folder: Path, spec: dict[str, Any]) -> list[str]:
 
 
 def _nothing_usable(folder: Path, damaged: dict[str, str]) -> InputError:
-    from experiments.results import trial_json
-
     if not damaged:
         return InputError("no finished trials in this results folder", source=str(folder))
     trial_id, reason = next(iter(damaged.items()))
@@ -223,10 +216,8 @@ def _path_damage(folder: Path, row: dict[str, Any]) -> str | None:
 
 @cache
 def _declared_type(key: str) -> str:
-    """The column type the runner's table gives `key` whatever its values ("object": typed by
+    """The column type the results table gives `key` whatever its values ("object": typed by
     the values, as graph.<key>, set.<key> and extra columns are)."""
-    from experiments.results import frame_of
-
     return str(frame_of([{key: None}])[key].dtype)
 
 
@@ -253,10 +244,8 @@ def _fits(value: Any, declared: str) -> bool:
 
 
 def _untableable(row: dict[str, Any]) -> str | None:
-    """Why the runner's `frame_of` cannot table `row` (None when it can); a lossy cast counts,
+    """Why `frame_of` cannot table `row` (None when it can); a lossy cast counts,
     so its warning never reaches the terminal."""
-    from experiments.results import frame_of
-
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:
@@ -352,9 +341,8 @@ def optimum_poses(results: Results, row: pd.Series | dict[str, Any]) -> FloatArr
 
 def trial_record(results: Results, trial_id: str) -> dict[str, Any]:
     """The trial's JSON record (row, config, phases, diagnostics); {} when unreadable."""
-    p = results.folder / "trials" / f"{trial_id}.json"
     try:
-        record = json.loads(p.read_text(encoding="utf-8"))
+        record = json.loads(trial_json(results.folder, trial_id).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
     return record if isinstance(record, dict) else {}

@@ -77,8 +77,8 @@ MECHANISM = (
     "Manhattan-like generator's graphs, whose edges share one information matrix, do not.")
 
 
-def build(ctx: Context) -> Section:
-    sec = Section("Knobs of the linear back-end")
+def build(ctx: Context, title: str) -> Section:
+    sec = Section(title)
     sec.blocks += [HOW_CHOSEN, MECHANISM]
     rows = ctx.results.rows
     for part, prows in rows.groupby("part", sort=False):

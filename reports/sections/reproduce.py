@@ -1,13 +1,20 @@
 """The `reproduce` section: one subsection per claim C1-C5, each with its table, figure and
-verdict (rules in `reports.claims`)."""
+verdict (rules in `reports.claims`).
+
+`PARTS` is the one place that names the parts (c1 ... c5) a reproduce config's [[parts]] use:
+each name with its builder and its judge. Any other part gets a plain table and no verdict.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from reports import figures
-from reports.claims import JUDGES, slopes
+from reports.claims import Claim, judge_c1, judge_c2, judge_c3, judge_c4, judge_c5, slopes
 from reports.data import estimate_graph, ok_rows, reference_poses
 from reports.sections.common import (
     ATE,
@@ -28,10 +35,9 @@ from reports.sections.common import (
 )
 
 
-def build(ctx: Context) -> Section:
+def build(ctx: Context, title: str) -> Section:
     rows = ctx.results.rows
-    sec = Section("Reproducing the paper's claims")
-    builders = {"c1": _c1, "c2": _c2, "c3": _c3, "c4": _c4, "c5": _c5}
+    sec = Section(title)
     for part, prows in rows.groupby("part", sort=False):
         part = str(part)
         sub = Section(f"{part.upper()}")
@@ -39,17 +45,16 @@ def build(ctx: Context) -> Section:
         if desc:
             sub.blocks.append(desc)
         first_figure = len(sub.blocks)
-        build_part = builders.get(part)
-        if build_part is not None:
-            build_part(ctx, sub, prows)
+        known = PARTS.get(part)
+        if known is not None:
+            known.build(ctx, sub, prows)
         else:
             main_table(ctx, sub, prows, part, f"Part {part}.")
         fails = failures_block(prows)
         if fails:
             sub.blocks.append(fails)
-        judge = JUDGES.get(part)
-        if judge is not None:
-            claim = judge(prows)
+        if known is not None:
+            claim = known.judge(prows)
             figs = [b.split("](", 1)[1].split(")", 1)[0] for b in sub.blocks[first_figure:]
                     if b.startswith("![")]
             claim = type(claim)(claim.key, claim.hypothesis, claim.rule, claim.verdict,
@@ -131,6 +136,26 @@ def _c5(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
                    "per pose |(distance to the anchor in the estimate) / (in the truth) - 1|, "
                    "median per distance bin over all graphs and seeds")
 
+
+
+@dataclass(frozen=True)
+class Part:
+    """A part of the reproduce config the section knows."""
+
+    build: Callable[[Context, Section, pd.DataFrame], None]
+    """Its tables and figures, from the part's rows."""
+    judge: Callable[[pd.DataFrame], Claim]
+    """Its claim's verdict, from the same rows (`reports.claims`)."""
+
+
+PARTS: dict[str, Part] = {
+    "c1": Part(_c1, judge_c1),
+    "c2": Part(_c2, judge_c2),
+    "c3": Part(_c3, judge_c3),
+    "c4": Part(_c4, judge_c4),
+    "c5": Part(_c5, judge_c5),
+}
+"""Part name -> its builder and judge."""
 
 def scale_by_distance(ctx: Context, rows: pd.DataFrame,
                       bins: int = 12) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:

@@ -32,16 +32,6 @@ from reports.sections.common import (
 )
 from reports.tables import Column, aggregate, md_cell
 
-TITLES = {
-    "ablate-thresholds": "Ablation: thresholds",
-    "ablate-gps-triangles": "Ablation: GPS triangles",
-    "noise": "Accuracy against noise",
-    "outliers": "Outliers: policies, robust methods and outlier removal",
-    "scaling": "Scaling: time and memory against poses",
-    "initialization": "Initialization of Levenberg-Marquardt (beyond the paper)",
-    "real": "Real data sets against their best-known optimum",
-}
-
 
 def _parts(ctx: Context, sec: Section, per_part) -> Section:  # type: ignore[no-untyped-def]
     rows = ctx.results.rows
@@ -63,9 +53,9 @@ def _parts(ctx: Context, sec: Section, per_part) -> Section:  # type: ignore[no-
     return sec
 
 
-def generic(ctx: Context, title: str | None = None) -> Section:
+def generic(ctx: Context, title: str) -> Section:
     """A table per part and the metric against every swept parameter."""
-    sec = Section(title or TITLES.get(ctx.results.section, f"Experiment {ctx.results.name}"))
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         main_table(c, s, rows, "table", "Accuracy and time per graph and method.",
@@ -76,16 +66,16 @@ def generic(ctx: Context, title: str | None = None) -> Section:
     return _parts(ctx, sec, per_part)
 
 
-def gps_triangles(ctx: Context) -> Section:
+def gps_triangles(ctx: Context, title: str) -> Section:
     """As `generic`, plus the ATE against delta_req figure the issue names."""
-    sec = generic(ctx, TITLES["ablate-gps-triangles"])
+    sec = generic(ctx, title)
     if "set.delta_req" not in ctx.results.rows:
         sec.blocks.append("(no delta_req sweep in these results)")
     return sec
 
 
-def noise(ctx: Context) -> Section:
-    sec = Section(TITLES["noise"])
+def noise(ctx: Context, title: str) -> Section:
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         main_table(c, s, rows, "table", "ATE against the truth per noise level and method.",
@@ -96,8 +86,8 @@ def noise(ctx: Context) -> Section:
     return _parts(ctx, sec, per_part)
 
 
-def outliers(ctx: Context) -> Section:
-    sec = Section(TITLES["outliers"])
+def outliers(ctx: Context, title: str) -> Section:
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows)
@@ -123,8 +113,8 @@ def outliers(ctx: Context) -> Section:
     return _parts(ctx, sec, per_part)
 
 
-def scaling(ctx: Context) -> Section:
-    sec = Section(TITLES["scaling"])
+def scaling(ctx: Context, title: str) -> Section:
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows)
@@ -161,8 +151,8 @@ REACHED_TOL = 1e-4
 REACHED_ATE = 0.05
 
 
-def initialization(ctx: Context) -> Section:
-    sec = Section(TITLES["initialization"])
+def initialization(ctx: Context, title: str) -> Section:
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows).copy()
@@ -201,8 +191,8 @@ def initialization(ctx: Context) -> Section:
     return _parts(ctx, sec, per_part)
 
 
-def real(ctx: Context) -> Section:
-    sec = Section(TITLES["real"])
+def real(ctx: Context, title: str) -> Section:
+    sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows)

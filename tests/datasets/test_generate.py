@@ -176,3 +176,24 @@ def test_lc_prob_sets_the_manhattan_closure_rate():
     assert few.n_edges == 599
     with pytest.raises(InputError, match="lc_prob"):
         gen("intel", n=100, lc_prob=0.1)
+
+
+def test_gps_options_are_gps_config_fields_under_their_option_names():
+    """Each GpsConfig field is set by exactly one generator option, of the same type and (but
+    for gps_every, whose None means no GPS) the same default."""
+    import dataclasses
+
+    from datasets.generate import GPS_OPTIONS
+    from datasets.gps import GpsConfig
+    from linslam.config import field_types
+
+    gps, options = field_types(GpsConfig), field_types(GenerateConfig)
+    assert sorted(GPS_OPTIONS.values()) == sorted(gps)
+    defaults = GenerateConfig()
+    for option, name in GPS_OPTIONS.items():
+        assert options[option] == gps[name], option
+        if option != "gps_every":
+            assert getattr(defaults, option) == getattr(GpsConfig(), name), option
+    config = GenerateConfig(gps_every=3, gps_sigma=0.5, gps_error="gauss-markov", gps_tau=9.0)
+    assert config.gps_config() == dataclasses.replace(
+        GpsConfig(), every=3, sigma_m=0.5, error="gauss-markov", tau_s=9.0)

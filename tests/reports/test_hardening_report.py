@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from linslam.cli import main
 from reports.html import markdown_to_html
-from reports.sections import BUILDERS
+from reports.sections import CATALOGUE as BUILDERS
 from tests.linslam.cli.test_hardening import one_error_line, run_cli
 
 HOSTILE_URLS = ("javascript:alert(1)", "JaVaScRiPt:alert(2)", "\\u0001javascript:alert(3)",

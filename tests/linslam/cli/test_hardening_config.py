@@ -18,7 +18,6 @@ import os
 import resource
 import shutil
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -206,12 +205,11 @@ def test_config_of_gigabytes_is_refused_without_reading_it(tmp_path):
     def small_memory() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
 
-    started = time.perf_counter()
+    # under a 1 GiB address-space limit, reading the file whole would fail with MemoryError
     proc = subprocess.run([str(EXE), "run", str(config), "-o", str(tmp_path / "out")],
                           capture_output=True, text=True, preexec_fn=small_memory)
     assert proc.returncode == 2 and proc.stdout == ""
     one_error_line(proc.stderr, str(config), "larger than 1048576 bytes")
-    assert time.perf_counter() - started < 30
     assert not (tmp_path / "out").exists()
 
 
@@ -322,7 +320,12 @@ def test_force_is_only_for_fetch_and_goes_anywhere_in_it(capsys, tampered):
 # ----- item 15: validating a large sweep -------------------------------------------------------
 
 
-def test_a_sweep_of_ten_thousand_variants_validates_in_seconds(tmp_path):
+def test_a_sweep_of_ten_thousand_variants_resolves_each_config_type_once(tmp_path, monkeypatch):
+    """Validation cost was per variant: each resolved its config's type hints again (about
+    2 ms each, 80 s for 40,000 variants). Counted here, not timed: a timed test would measure
+    the machine's load."""
+    import typing
+
     from experiments.spec import load_spec
 
     axis = ", ".join(repr(1.0 + k) for k in range(100))
@@ -331,7 +334,14 @@ def test_a_sweep_of_ten_thousand_variants_validates_in_seconds(tmp_path):
                           '[[methods]]\nname = "linear-best"\n'
                           f"sweep = {{ axis_length = [{axis}], eps_thres = [{eps}] }}\n")
     load_spec(config)  # imports the back-ends once
-    started = time.perf_counter()
+    resolved: list[object] = []
+    get_type_hints = typing.get_type_hints
+
+    def counting(obj, *args, **kwargs):
+        resolved.append(obj)
+        return get_type_hints(obj, *args, **kwargs)
+
+    monkeypatch.setattr(typing, "get_type_hints", counting)
     spec = load_spec(config)
     assert len(spec.trials()) == 10_000
-    assert time.perf_counter() - started < 5.0
+    assert len(resolved) < 10, f"type hints resolved {len(resolved)} times for one config type"

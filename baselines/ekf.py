@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from baselines.kalman import ExtendedKalmanFilter
 from linslam import se2
 from linslam.config import check_fields, to_dict
-from linslam.errors import SolverError, SolverInputError
+from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph, require_connected
 from linslam.methods import register
@@ -332,9 +332,14 @@ def run_ekf(graph: PoseGraph, config: EkfConfig | None = None) -> EkfRun:
     )
 
 
-def solve(graph: PoseGraph, config: EkfConfig) -> Estimate:
+def solve(
+    graph: PoseGraph, config: EkfConfig, initial: FloatArray | None = None
+) -> Estimate:
     """The "ekf" back-end: `run_ekf` (a filter evaluates no objective: the cost is None, and the
-    harness scores the poses with `linslam.cost.graph_cost`)."""
+    harness scores the poses with `linslam.cost.graph_cost`). A filter starts from the first
+    pose, so an initial estimate is refused."""
+    if initial is not None:
+        raise InputError("ekf: a filter takes no initial estimate")
     run = run_ekf(graph, config)
     kinds = run.step_kinds
     return Estimate(

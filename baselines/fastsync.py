@@ -55,7 +55,7 @@ from baselines.gtsam_graph import (
 )
 from baselines.lago import anchor_pose
 from linslam.config import check_fields
-from linslam.errors import SolverError, SolverInputError
+from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import FloatArray
@@ -183,9 +183,15 @@ def fastsync_poses(graph: PoseGraph, config: FastSyncConfig) -> tuple[FloatArray
 
 
 def solve_fastsync(
-    graph: PoseGraph, config: FastSyncConfig | None = None, *, method: str = "fastsync"
+    graph: PoseGraph,
+    config: FastSyncConfig | None = None,
+    initial: FloatArray | Estimate | None = None,
+    *,
+    method: str = "fastsync",
 ) -> Estimate:
     """FAST-Sync as a back-end: a direct method; cost is the Gaussian edge cost."""
+    if initial is not None:
+        raise InputError(f"{method}: a direct method takes no initial estimate")
     config = config or FastSyncConfig()
     poses, diag = fastsync_poses(graph, config)
     message = (

@@ -8,23 +8,20 @@
 - `gtsam-lm-cauchy`: LM with a Cauchy kernel, k = 2.3849 (`CauchyLMConfig`)
 - `gtsam-lm-dcs`: LM with Dynamic Covariance Scaling, phi = 10 (`DcsLMConfig`)
 
-Every LM-based method takes the `outlier_*` knobs (`--set outlier_removal=true` removes
-outliers by path composition first); every robust one reports `rejected_edges`.
+Every LM-based method is registered with the outlier-removal phase (`--set
+outlier_removal=true` removes outliers by path composition first, `linslam.methods`); every
+robust one reports `rejected_edges`.
 - `lago`: GTSAM's LAGO with diagonalised noise (`LagoConfig`)
 - `lago+lm`: LM from LAGO's estimate (`LMConfig(initial="lago")`)
 - `fastsync`: GTSAM's FAST-Sync chordal initialiser, isotropic noise (`FastSyncConfig`)
 - `linear+lm`: LM from the linear back-end's estimate (`LMConfig(initial="linear")`)
 
-The Python API (`baselines.gtsam_optim.solve_lm(graph, config, initial)` and friends) takes an
-initial guess as poses or an `Estimate`; through the registry the guess comes from
-`config.initial`.
+Every solve is `solve(graph, config, initial=None)`: the iterative ones start from `initial`
+(poses or an `Estimate`) when given, else from `config.initial`; LAGO and FAST-Sync are direct
+and raise `InputError` when given one.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
-from functools import partial
-from typing import Any
 
 from baselines.fastsync import FastSyncConfig, solve_fastsync
 from baselines.gtsam_gnc import GncConfig, solve_gnc
@@ -45,21 +42,14 @@ from baselines.gtsam_robust import (
     solve_lm_huber,
 )
 from baselines.lago import LagoConfig, solve_lago
-from linslam.estimate import Estimate
-from linslam.graph import PoseGraph
-from linslam.methods import register
-
-
-def _named(solve: Callable[..., Estimate], name: str) -> Callable[[PoseGraph, Any], Estimate]:
-    """`solve` recording `name` as the method (one solver serves several registered names)."""
-    return partial(solve, method=name)
-
+from linslam.methods import named, register
 
 register(
     "gtsam-lm",
-    _named(solve_lm, "gtsam-lm"),
+    named(solve_lm, "gtsam-lm"),
     LMConfig,
     "GTSAM Levenberg-Marquardt, full information, from the spanning-tree guess",
+    removal=True,
 )
 register("gtsam-gn", solve_gn, GaussNewtonConfig, "GTSAM Gauss-Newton, full information")
 register("gtsam-dogleg", solve_dogleg, DoglegConfig, "GTSAM Powell's Dogleg, full information")
@@ -68,21 +58,25 @@ register(
     solve_gnc,
     GncConfig,
     "GTSAM graduated non-convexity around LM (TLS or GM), odometry as known inliers",
+    removal=True,
 )
 register(
-    "gtsam-lm-huber", solve_lm_huber, HuberLMConfig, "GTSAM LM with a Huber kernel on every edge"
+    "gtsam-lm-huber", solve_lm_huber, HuberLMConfig, "GTSAM LM with a Huber kernel on every edge",
+    removal=True,
 )
 register(
     "gtsam-lm-cauchy",
     solve_lm_cauchy,
     CauchyLMConfig,
     "GTSAM LM with a Cauchy kernel on every edge",
+    removal=True,
 )
 register(
     "gtsam-lm-dcs",
     solve_lm_dcs,
     DcsLMConfig,
     "GTSAM LM with Dynamic Covariance Scaling (DCS) on every edge",
+    removal=True,
 )
 register(
     "lago",
@@ -92,9 +86,10 @@ register(
 )
 register(
     "lago+lm",
-    _named(solve_lm, "lago+lm"),
+    named(solve_lm, "lago+lm"),
     lambda: LMConfig(initial="lago"),
     "GTSAM LM from LAGO's estimate",
+    removal=True,
 )
 register(
     "fastsync",
@@ -104,7 +99,8 @@ register(
 )
 register(
     "linear+lm",
-    _named(solve_lm, "linear+lm"),
+    named(solve_lm, "linear+lm"),
     lambda: LMConfig(initial="linear"),
     "GTSAM LM from the linear back-end's estimate",
+    removal=True,
 )

@@ -8,8 +8,8 @@ GTSAM's defaults without them GNC rejects 48 genuine edges on manhattan.g2o and 
 edge is an inlier when its error is below chi2(3, inlier_probability) / 2. The final weights
 (TLS: 1 inlier, 0 outlier) are returned in `diagnostics["weights"]` (edges, in edge order),
 with `outliers` and `rejected_edges` (their indices below `outlier_weight`, the latter a sorted
-list scored by `precision` and `recall` against the labels) and `gps_weights`. With
-`outlier_removal` the path-composition removal (`linslam.outliers`) runs first.
+list scored by `precision` and `recall` against the labels) and `gps_weights`. The registry
+runs the path-composition removal (`linslam.outliers`) first with `outlier_removal`.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from baselines.gtsam_optim import (
 from linslam.config import check_fields
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
-from linslam.outliers import detection_diagnostics, solve_with_removal
+from linslam.outliers import detection_diagnostics
 
 
 @dataclass(frozen=True)
@@ -86,12 +86,6 @@ def solve_gnc(
     Gaussian error sum_k w_k e_k at the result, the objective of GNC's last round.
     """
     config = config or GncConfig()
-    return solve_with_removal(graph, config, lambda g: _solve_gnc(g, config, initial, method))
-
-
-def _solve_gnc(
-    graph: PoseGraph, config: GncConfig, initial: FloatArray | Estimate | None, method: str
-) -> Estimate:
     problem = build_problem(graph, config, initial, method)
     base = lm_params(config)
     hooks: list[tuple[int, float]] = []

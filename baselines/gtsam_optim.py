@@ -51,7 +51,7 @@ from linslam.cost import edge_costs, graph_cost
 from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
-from linslam.outliers import OutlierKnobs, detection_diagnostics, solve_with_removal
+from linslam.outliers import detection_diagnostics
 from linslam.spanning import spanning_tree_guess
 from linslam.types import FloatArray
 
@@ -113,11 +113,11 @@ class GaussNewtonConfig(GtsamConfig):
 
 
 @dataclass(frozen=True)
-class LMConfig(GtsamConfig, OutlierKnobs):
+class LMConfig(GtsamConfig):
     """Levenberg-Marquardt (`gtsam.LevenbergMarquardtOptimizer`), GTSAM's defaults.
 
-    The `outlier_*` knobs (`linslam.outliers.OutlierKnobs`, shared with the linear back-end)
-    run outlier removal before the solve; so do the robust variants and GNC, which inherit."""
+    The methods built on it (`gtsam-lm`, its robust variants, GNC) are registered with the
+    outlier-removal phase (`linslam.methods`, `--set outlier_removal=true`)."""
 
     lambda_initial: float = 1e-5
     """Initial damping lambda (GTSAM default 1e-5)."""
@@ -128,9 +128,6 @@ class LMConfig(GtsamConfig, OutlierKnobs):
     diagonal_damping: bool = False
     """Damp with the Hessian's diagonal instead of the identity (GTSAM default false)."""
 
-    def __post_init__(self) -> None:
-        GtsamConfig.__post_init__(self)
-        OutlierKnobs.__post_init__(self)
 
 
 @dataclass(frozen=True)
@@ -360,22 +357,7 @@ def solve_nonlinear(
     """LM, GN or Dogleg (chosen by the config's type), optionally with a robust kernel.
 
     With a kernel, `diagnostics["weights"]` holds each edge's final weight w(d) and
-    `rejected_edges` those below `robust.rejected_weight` (with `precision`, `recall`). With
-    `config.outlier_removal` (LM configs) the removal runs first (`linslam.outliers`)."""
-    if isinstance(config, OutlierKnobs):
-        return solve_with_removal(
-            graph, config, lambda g: _solve_nonlinear(g, config, initial, method, robust)
-        )
-    return _solve_nonlinear(graph, config, initial, method, robust)
-
-
-def _solve_nonlinear(
-    graph: PoseGraph,
-    config: GtsamConfig,
-    initial: FloatArray | Estimate | None,
-    method: str,
-    robust: RobustKernel | None,
-) -> Estimate:
+    `rejected_edges` those below `robust.rejected_weight` (with `precision`, `recall`)."""
     problem = build_problem(
         graph, config, initial, method, None if robust is None else robust.estimator
     )

@@ -38,7 +38,7 @@ from baselines.gtsam_graph import (
     poses_from_values,
 )
 from linslam.config import check_fields
-from linslam.errors import SolverError, SolverInputError
+from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import FloatArray, IntArray
@@ -146,9 +146,15 @@ def lago_poses(graph: PoseGraph, config: LagoConfig) -> tuple[FloatArray, dict[s
 
 
 def solve_lago(
-    graph: PoseGraph, config: LagoConfig | None = None, *, method: str = "lago"
+    graph: PoseGraph,
+    config: LagoConfig | None = None,
+    initial: FloatArray | Estimate | None = None,
+    *,
+    method: str = "lago",
 ) -> Estimate:
     """LAGO as a back-end: a direct method (no iterations); cost is the Gaussian edge cost."""
+    if initial is not None:
+        raise InputError(f"{method}: a direct method takes no initial estimate")
     config = config or LagoConfig()
     poses, diag = lago_poses(graph, config)
     message = f"LAGO ({diag['lago_tree']} tree)"

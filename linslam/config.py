@@ -4,6 +4,12 @@ Every back-end's config is a frozen dataclass whose fields carry a docstring. Ov
 strings are parsed by the field's annotated type (bool, int, float, str, `Literal[...]`, or an
 optional of those) and checked against `Literal` choices, so a typo is an `InputError` naming
 the key and the allowed values.
+
+A config whose fields are grouped (option groups, a back-end config paired with the outlier
+knobs) is still read and set by flat keys: it provides `flat_field_types()` (flat key -> type,
+in order), `flat_items()` ((flat key, value) in that order), optionally `flat_name`, and a
+constructor that takes flat keyword arguments, so `dataclasses.replace(config, key=value)`
+lands each key in its group.
 """
 
 from __future__ import annotations
@@ -82,16 +88,24 @@ def field_types(config_type: type) -> dict[str, Any]:
     return types
 
 
+def config_field_types(config: Any) -> dict[str, Any]:
+    """The `--set` keys of a config instance and their types: its fields, or for a grouped
+    config its flat keys (module docstring)."""
+    flat = getattr(config, "flat_field_types", None)
+    return flat() if flat is not None else field_types(type(config))
+
+
 def apply_overrides(config: C, overrides: Mapping[str, str]) -> C:
     """A copy of `config` with string overrides parsed by each field's type."""
     if not overrides:
         return config
-    types = field_types(type(config))
+    types = config_field_types(config)
     changes: dict[str, Any] = {}
+    name = getattr(config, "flat_name", type(config).__name__)
     for key, text in overrides.items():
         if key not in types:
             raise InputError(
-                f"--set {key}: {type(config).__name__} has no field {key!r}; fields: "
+                f"--set {key}: {name} has no field {key!r}; fields: "
                 + ", ".join(sorted(types))
             )
         changes[key] = _parse(text, types[key], key)
@@ -113,7 +127,11 @@ def parse_set_args(items: list[str] | None) -> dict[str, str]:
 
 
 def to_dict(config: Any) -> dict[str, Any]:
-    """The config as a JSON-serialisable dict (nested dataclasses included)."""
+    """The config as a JSON-serialisable dict (nested dataclasses included; a grouped config
+    by its flat keys)."""
+    flat = getattr(config, "flat_items", None)
+    if flat is not None and not isinstance(config, type):
+        return {key: _jsonable(value) for key, value in flat()}
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         return {f.name: _jsonable(getattr(config, f.name)) for f in dataclasses.fields(config)}
     return dict(config)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -24,8 +24,21 @@ from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.types import FloatArray
 
-if TYPE_CHECKING:
-    from linslam.optimum import BestKnownOptimum
+
+class Optimum(Protocol):
+    """What `accuracy_against_optimum` reads of a best-known optimum
+    (`linslam.optimum.BestKnownOptimum`, which imports this module)."""
+
+    @property
+    def poses(self) -> FloatArray: ...
+    @property
+    def f_star(self) -> float: ...
+    @property
+    def start(self) -> str: ...
+    @property
+    def flat(self) -> bool: ...
+    @property
+    def extent(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -154,7 +167,7 @@ def trajectory_metrics(poses_est: FloatArray, poses_ref: FloatArray) -> dict[str
 
 
 def accuracy_against_optimum(
-    poses_est: FloatArray, graph: PoseGraph, optimum: BestKnownOptimum
+    poses_est: FloatArray, graph: PoseGraph, optimum: Optimum
 ) -> dict[str, Any]:
     """f, f* and f/f*, and ATE / rotation RMSE (SE(2)-aligned) and RPE (1 and 10 steps; m, rad)
     against the best-known optimum; `flat_optimum` says the ATE is unreliable there."""

@@ -45,7 +45,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -311,8 +311,7 @@ def _lm(graph: PoseGraph, config: OptimumConfig) -> Callable[[FloatArray], Estim
 
     method = get_method(LM_METHOD)
     lm_config = method.config(config.lm_overrides())
-    solve = cast(Callable[..., Estimate], method.solve)
-    return lambda poses: solve(graph, lm_config, initial=poses)
+    return lambda poses: method.solve(graph, lm_config, poses)
 
 
 def is_flat(

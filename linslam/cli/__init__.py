@@ -4,6 +4,10 @@ Exit codes: 0 success; 2 bad input (one line on stderr naming the file/line/valu
 traceback), including a file that cannot be written; 1 a numerical failure of a back-end (one
 line) or an internal error (a bug: the traceback). Each sub-command lives in its own module of
 this package.
+
+`linslam/cli` is the one place in `linslam` allowed to import upward (`baselines`, `datasets`,
+`experiments`, `reports`): the rest of the core names the back-ends only through the registry
+(`linslam.methods`, by method name), so the flow stays one direction.
 """
 
 from __future__ import annotations

@@ -24,29 +24,6 @@ def load_graph(path: str) -> PoseGraph:
     return read_graph(path)
 
 
-def index_of_ids(
-    graph: PoseGraph, ids: np.ndarray, source: str, lines: np.ndarray | None = None
-) -> np.ndarray:
-    """Pose indices of original vertex ids; an `InputError` names an unknown id and its line.
-
-    `lines` gives the 1-based line of each id in `source`; without it the line is looked up in
-    the file (`linslam.io.line_of_id`) when there is an unknown id.
-    """
-    from linslam.io import line_of_id
-
-    known = graph.ids
-    order = np.argsort(known)
-    pos = np.searchsorted(known[order], ids)
-    pos = np.clip(pos, 0, len(known) - 1)
-    found = known[order][pos] == ids
-    if not found.all():
-        k = int(np.flatnonzero(~found)[0])
-        bad = int(ids[k])
-        line = int(lines[k]) if lines is not None else line_of_id(source, bad)
-        raise InputError(f"node {bad} is not a pose of the graph", source=source, line=line)
-    return order[pos]
-
-
 def attach_gps(graph: PoseGraph, path: str) -> PoseGraph:
     """Attach the GPS CSV's fixes, projected to the planar frame at the first fix (rules and
     warnings: `linslam.io.gps.gps_fixes_from_csv`; warnings go to stderr, one line each)."""

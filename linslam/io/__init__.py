@@ -8,12 +8,12 @@ read-write-read round trip gives identical numbers.
 from __future__ import annotations
 
 from linslam.errors import InputError
-from linslam.graph import PoseGraph
 from linslam.io._graphfile import G2O, TORO
 from linslam.io._lines import PathLike, numbered_lines, records, source_name
 from linslam.io.atomic import atomic_write
 from linslam.io.g2o import read_g2o, write_g2o
 from linslam.io.gps import read_gps_csv, write_gps_csv
+from linslam.io.graphs import read_graph, write_graph
 from linslam.io.labels import read_labels_csv, write_labels_csv
 from linslam.io.toro import read_toro, write_toro
 from linslam.io.trajectory import (
@@ -23,7 +23,6 @@ from linslam.io.trajectory import (
     write_trajectory_csv,
     write_tum,
 )
-from linslam.types import FloatArray
 
 __all__ = [
     "atomic_write",
@@ -44,31 +43,6 @@ __all__ = [
     "write_trajectory_csv",
     "write_tum",
 ]
-
-
-def _is_toro(path: PathLike) -> bool:
-    """True for `.graph` files; for other suffixes, whether the first tag is a TORO tag."""
-    name = source_name(path).lower()
-    if name.endswith(".graph"):
-        return True
-    if name.endswith(".g2o"):
-        return False
-    for line, fields in records(path):
-        if fields[0] in TORO.tags[:2]:
-            return True
-        if fields[0] in G2O.tags:
-            return False
-        raise InputError(
-            f"unknown tag {fields[0][:40]!r} (expected a g2o or TORO file)",
-            source_name(path),
-            line,
-        )
-    return False  # only blank/comment lines: read_g2o reports it
-
-
-def read_graph(path: PathLike) -> PoseGraph:
-    """Read a pose graph: `.g2o` as g2o, `.graph` as TORO, otherwise by its first tag."""
-    return read_toro(path) if _is_toro(path) else read_g2o(path)
 
 
 def line_of_id(path: PathLike, node_id: int) -> int | None:
@@ -104,15 +78,3 @@ def _same_int(text: str, wanted: str) -> bool:
         return str(int(text)) == wanted
     except ValueError:
         return False
-
-
-def write_graph(path: PathLike, graph: PoseGraph, poses: FloatArray | None = None) -> None:
-    """Write a pose graph, TORO for `.graph` and g2o otherwise.
-
-    With `poses` (for example an estimate) those are written as the vertices, followed by the
-    graph's edges; without, `graph.initial` when the graph has one.
-    """
-    if source_name(path).lower().endswith(".graph"):
-        write_toro(path, graph, poses)
-    else:
-        write_g2o(path, graph, poses)

@@ -26,6 +26,7 @@ from linslam.io._lines import (
     write_lines,
 )
 from linslam.io.atomic import atomic_write
+from linslam.io.graphs import read_graph
 from linslam.types import FloatArray, IntArray
 
 TRAJECTORY_HEADER = ("id", "x", "y", "theta")
@@ -121,8 +122,6 @@ def read_trajectory(path: PathLike) -> tuple[IntArray, FloatArray]:
 
     TUM stamps become the ids when they are all integers, else the ids are 0..n-1.
     """
-    from linslam.io import read_graph
-
     source = source_name(path)
     suffix = Path(source).suffix.lower()
     if suffix == ".csv":

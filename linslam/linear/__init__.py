@@ -8,7 +8,10 @@ The pipeline, one module per step:
 - `sparse_solve`: the weighted least-squares solve (CHOLMOD or SciPy) with the gauge fixed;
 - `scale`: Procedure 7, the map scale rho from the quartic J(rho);
 - `rotations`: Procedure 9, each frame's rotation by point-set registration;
-- `refine`: optional position refinements that go beyond the paper;
+- `refinement` (the sequence), `gauss_newton`, `headings`, `truncated`: the optional
+  refinements that go beyond the paper;
+- `factor_cache`: the CHOLMOD handle and the caches the solvers share;
+- `config`: `LinearConfig`, its option groups and the presets;
 - `backend`: `solve_linear(graph, config)` and the registered methods `linear`,
   `linear-paper` and `linear-best`.
 """

@@ -6,8 +6,8 @@
    A_sub^H W A_sub of the remaining 2n - 2 unknowns is formed and factored;
 3. solve: v(rho) = v0 + rho v1 (v0 = 0 unless some equation has a constant term, as GPS
    equations may), with one step of iterative refinement against the least-squares residual
-   (the normal equations square the condition number: with L = 0.1 on a 25-pose chain the
-   plain solve is off by 4e-8, the refined one by 1e-12); node positions follow by the exact
+   (the normal equations square the condition number, the correction recovers what that
+   loses); node positions follow by the exact
    substitution p_i = (p_iy - i p_ix)/(1 - i);
 4. scale: Procedure 7 picks rho;
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
@@ -33,18 +33,24 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from linslam import se2
 from linslam.config import to_dict
-from linslam.errors import SolverError, SolverInputError
+from linslam.cost import graph_cost
+from linslam.errors import InputError, SolverError, SolverInputError
 from linslam.estimate import Estimate
 from linslam.graph import PoseGraph, require_connected
-from linslam.linear.config import LinearConfig, best_preset, paper_preset, preset_name
+from linslam.linear.config import (
+    STAGE_FIELDS,
+    LinearConfig,
+    best_preset,
+    paper_preset,
+    preset_name,
+)
 from linslam.linear.equations import (
     COINCIDES_X,
     COINCIDES_Y,
@@ -53,6 +59,7 @@ from linslam.linear.equations import (
     node_positions,
     stack,
 )
+from linslam.linear.gauss_newton import factor_edge_system
 from linslam.linear.gps import (
     GpsEquations,
     apply_similarity,
@@ -71,8 +78,8 @@ from linslam.linear.sparse_solve import (
     resolve_solver,
 )
 from linslam.linear.structure import BlockPattern, Ordering, block_pattern
-from linslam.methods import register
-from linslam.outliers import solve_with_removal
+from linslam.methods import named, register
+from linslam.outliers import VerifiedSolution
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -286,15 +293,6 @@ class VirtualStage:
         return self.gps is not None and self.gps.rows is not None and self.gps.absolute
 
 
-#: the config fields a `VirtualStage` depends on
-STAGE_FIELDS = (
-    "axis_length", "equation_form", "edge_variance", "eps_thres", "solver", "ordering", "anchor",
-    "anchor_choice",
-    "gps_mode", "gps_adjacent", "delta_req", "f_max", "p_thres", "gps_eps_thres",
-    "gps_weighting", "gps_projection", "gps_seed",
-)
-
-
 def solve_virtual(
     graph: PoseGraph, config: LinearConfig, extra: EquationSystem | None = None
 ) -> VirtualStage:
@@ -316,11 +314,11 @@ def solve_virtual(
         system = stack(system, extra)
     build_s = time.perf_counter() - t
     if gps is not None and gps.rows is not None and gps.absolute:
-        sol = solve_free(system, config.solver)
+        sol = solve_free(system, config.solver_options.solver)
     else:
         sol = solve_anchored(
-            system, anchor, config.axis_length, config.solver, config.ordering,
-            (graph.i, graph.j),
+            system, anchor, config.axis_length, config.solver_options.solver,
+            config.solver_options.ordering, (graph.i, graph.j),
         )
     return VirtualStage(config, anchor, system, sol, build_s, gps, calibration, gps_s)
 
@@ -333,12 +331,10 @@ def solve_linear(
 ) -> Estimate:
     """Run the linear back-end on `graph`; `extra` adds equations (GPS) on the same unknowns.
 
-    `method` is the name recorded in the `Estimate`. With `config.outlier_removal` the edges
-    `linslam.outliers` rejects are removed first (`diagnostics["rejected_edges"]`).
+    `method` is the name recorded in the `Estimate`. Outlier removal is the registry's phase
+    before this (`linslam.methods`).
     """
-    return solve_with_removal(
-        graph, config, lambda g: finish_linear(g, config, solve_virtual(g, config, extra), method)
-    )
+    return finish_linear(graph, config, solve_virtual(graph, config, extra), method)
 
 
 def finish_linear(
@@ -347,7 +343,7 @@ def finish_linear(
     """Steps 4-6 (scale, rotations, refinement) on a solved stage; the stage may be shared by
     configs that differ only in those steps' knobs (as parameter sweeps do)."""
     for name in STAGE_FIELDS:
-        if getattr(stage.config, name) != getattr(config, name):
+        if stage.config.flat_value(name) != config.flat_value(name):
             raise ValueError(f"finish_linear: the stage was built with a different {name}")
     anchor, system, sol = stage.anchor, stage.system, stage.solution
     L = config.axis_length
@@ -371,7 +367,7 @@ def finish_linear(
             scale_J_at_roots=choice.J_at_roots.tolist(),
             scale_J2_at_roots=choice.second_derivative.tolist(),
         )
-        if config.scale_from_gps and rows is not None and gps is not None:
+        if config.gps.scale_from_gps and rows is not None and gps is not None:
             rho_gps = scale_from_distances(gps, node_positions(sol.virtual1))
             if rho_gps is not None and rho_gps > 0:  # beyond the paper
                 scale_diag["rho_procedure7"] = rho
@@ -480,29 +476,59 @@ def to_graph_frame(
     return out
 
 
-def _named(name: str) -> Callable[[PoseGraph, LinearConfig], Estimate]:
-    def solve(graph: PoseGraph, config: LinearConfig) -> Estimate:
-        return solve_linear(graph, config, method=name)
+def solve_registered(
+    graph: PoseGraph,
+    config: LinearConfig,
+    initial: FloatArray | Estimate | None = None,
+    *,
+    method: str = "linear",
+) -> Estimate:
+    """`solve_linear` as the registry calls it: a direct method, so no initial estimate."""
+    if initial is not None:
+        raise InputError(f"{method}: a direct method takes no initial estimate")
+    return solve_linear(graph, config, method=method)
 
-    return solve
+
+def verified_solution(graph: PoseGraph) -> VerifiedSolution:
+    """The estimator outlier verification tests against (`linslam.outliers.verify`):
+    `linear-best` with the position solve on `graph` (connected), then one Gauss-Newton step,
+    kept when it lowers the objective, whose factored normal matrix gives the covariances."""
+    best = best_preset()
+    config = replace(best, refine=replace(best.refine, position_refinement="linear"))
+    poses = solve_linear(graph, config).poses
+    e, A_i, A_j = se2.residual_jacobians_at(poses, graph.i, graph.j, graph.measurement)
+    system = factor_edge_system(
+        graph.i, graph.j, graph.n_poses, A_i, A_j, graph.information, e, graph.anchor,
+        what="outlier verification: the verified graph's Gauss-Newton system",
+    )
+    cost = graph_cost(graph, poses)
+    stepped = se2.compose(poses, se2.exp(system.step().reshape(-1, 3)))
+    cost_stepped = graph_cost(graph, stepped)
+    if cost_stepped < cost:
+        poses, cost = stepped, cost_stepped
+    return VerifiedSolution(poses, cost, system.factorization.solve, system.pattern.index)
 
 
 register(
     "linear",
-    _named("linear"),
+    named(solve_registered, "linear"),
     paper_preset,
     "Linear virtual-coordinate back-end (Wu); defaults to the paper preset",
+    removal=True,
 )
 register(
     "linear-paper",
-    _named("linear-paper"),
+    named(solve_registered, "linear-paper"),
     paper_preset,
     "Linear virtual-coordinate back-end, the paper's method as written",
+    removal=True,
 )
 register(
     "linear-best",
-    _named("linear-best"),
+    named(solve_registered, "linear-best"),
     best_preset,
     "Linear virtual-coordinate back-end, the most accurate knobs (generated and real graphs; "
     "heading solve, position solve, one Gauss-Newton rotation step)",
+    removal=True,
+    verifier=verified_solution,
 )

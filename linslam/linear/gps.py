@@ -66,11 +66,11 @@ class PlanarFixes:
 
 
 def planar_fixes(graph: PoseGraph, config: LinearConfig) -> PlanarFixes | None:
-    """The graph's fixes projected by `config.gps_projection`, or None without fixes."""
+    """The graph's fixes projected by `config.gps.projection`, or None without fixes."""
     gps = graph.gps
     if gps is None or len(gps) == 0:
         return None
-    proj = projection_for(config.gps_projection, gps.lat, gps.lon)
+    proj = projection_for(config.gps.projection, gps.lat, gps.lon)
     xy = proj.to_planar(gps.lat, gps.lon)
     return PlanarFixes(
         node=np.asarray(gps.node, dtype=np.int64),
@@ -263,7 +263,8 @@ class PositionRows:
 
     def position_normal(self, positions: ComplexArray) -> tuple[sp.csc_matrix, FloatArray]:
         """(H, g) of 0.5 sum w |E (p + dp) - rhs|^2 in the real step dp (2n interleaved):
-        H = J^T W J, g = J^T W r at `positions`, the convention of `refine.assemble_normal`."""
+        H = J^T W J, g = J^T W r at `positions`, the convention of
+        `gauss_newton.assemble_normal`."""
         J, w = self._real()
         r = self.residual(positions)
         r2 = np.empty(2 * len(r))
@@ -385,25 +386,25 @@ def gps_equations(graph: PoseGraph, config: LinearConfig) -> GpsEquations:
     """
     fixes = planar_fixes(graph, config)
     empty = Triangles.empty()
-    if fixes is None or config.gps_mode == "none":
+    if fixes is None or config.gps.mode == "none":
         return GpsEquations(fixes, None, False, empty, empty, 0, None)
     k = len(fixes.z)
     if k < 3:
         return GpsEquations(fixes, None, False, empty, empty, 0,
                             f"{k} GPS fix(es), fewer than 3: GPS equations skipped")
-    if np.max(np.abs(fixes.z - fixes.z[0])) < max(config.gps_eps_thres, 1e-12):
+    if np.max(np.abs(fixes.z - fixes.z[0])) < max(config.gps.eps_thres, 1e-12):
         return GpsEquations(fixes, None, False, empty, empty, 0,
                             f"all {k} GPS fixes lie within gps_eps_thres = "
-                            f"{config.gps_eps_thres:g} m of one point: GPS equations skipped")
+                            f"{config.gps.eps_thres:g} m of one point: GPS equations skipped")
     n = graph.n_poses
     parts: list[PositionRows] = []
     adjacent, cross, draws = empty, empty, 0
-    if config.gps_mode in ("triangles", "both"):
-        if config.gps_adjacent:
-            adjacent = adjacent_triangles(fixes.z, config.gps_eps_thres)
+    if config.gps.mode in ("triangles", "both"):
+        if config.gps.adjacent:
+            adjacent = adjacent_triangles(fixes.z, config.gps.eps_thres)
         sample = cross_triangles(
-            fixes.z, config.delta_req, config.f_max, config.p_thres, config.gps_eps_thres,
-            np.random.default_rng(config.gps_seed), exclude=adjacent,
+            fixes.z, config.gps.delta_req, config.gps.f_max, config.gps.p_thres,
+            config.gps.eps_thres, np.random.default_rng(config.gps.seed), exclude=adjacent,
         )
         cross, draws = sample.triangles, sample.draws
         tri = Triangles(*(np.concatenate([getattr(adjacent, f), getattr(cross, f)])
@@ -416,8 +417,8 @@ def gps_equations(graph: PoseGraph, config: LinearConfig) -> GpsEquations:
         if not own.all():
             tri = Triangles(tri.i[own], tri.j[own], tri.k[own])
         if len(tri):
-            parts.append(triangle_rows(fixes, tri, n, config.gps_weighting))
-    absolute = config.gps_mode in ("absolute", "both")
+            parts.append(triangle_rows(fixes, tri, n, config.gps.weighting))
+    absolute = config.gps.mode in ("absolute", "both")
     if absolute:
         parts.append(absolute_rows(fixes, n))
     if not parts:
@@ -435,8 +436,7 @@ def weight_calibration(graph: PoseGraph, config: LinearConfig, edges: EquationSy
     `edge_variance` rule, which (except "propagated") ignores the equation's own scale: a
     division-free equation's residual is |z_ix - z_iy| = sqrt(2) L times a translation error,
     so with L = 30 the edges would outweigh the GPS by about 1800 times what their statistics
-    say (measured on a 3000-pose drifting grid: ATE 2.6 m uncalibrated, 0.7 m calibrated, with
-    absolute rows). The factor is the median over edge equations of (rule weight) / (first-order
+    say. The factor is the median over edge equations of (rule weight) / (first-order
     propagated weight 1/E|r|^2), times 1/2 for the per-axis convention (E|r|^2 = 2 sigma^2): 1/2
     with "propagated" edges, close to 1 for the paper preset. Later stages need none (their
     edge terms are GTSAM's objective, in the same units as the GPS rows).

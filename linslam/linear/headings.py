@@ -13,9 +13,7 @@ from the virtual-point solution, which sees every loop at once.
 Why it helps: the anchored virtual-point solution shrinks with the distance from its anchor
 (`LinearConfig.anchor_choice`), so on long drifting graphs the far frames' rotations come from
 tiny vectors, while the rotation measurements alone pin the relative headings of every
-loop. On a generated 100,000-pose Manhattan-like graph the position solve after it lowers the
-objective from 3.7e6 to 1.0e6, and one Gauss-Newton rotation step then reaches 3.8e5 against
-6.1e5 without it (ATE against the truth 10 against 25 m).
+loop.
 """
 
 from __future__ import annotations

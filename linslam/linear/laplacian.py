@@ -7,8 +7,8 @@ whose symbolic analysis every such Laplacian and the Gauss-Newton rotation block
 
 - when every edge's translation information is isotropic (I_tt = w I, as in city10000), the
   linear position solve is a Laplacian system L' p = b for x and y together, with the weights
-  w_e / det V(omega_e) of the current rotation residuals (`refine.position_system`): one scalar
-  factorization of the n-node graph instead of the 2n x 2n position system's;
+  w_e / det V(omega_e) of the current rotation residuals (`gauss_newton.position_system`): one
+  scalar factorization of the n-node graph instead of the 2n x 2n position system's;
 - with the default weights, which do not change with the rotations, one factorization
   preconditions the position unknowns of every truncated Gauss-Newton step
   (`linslam.linear.truncated`), exactly so at zero residual when the information is isotropic.

@@ -3,13 +3,13 @@ PAPER; `position_refinement`, `gauss_newton_*`, `final_position_solve`).
 
 With `heading_solve` the recovered rotations are first re-estimated from the rotation
 measurements alone, in their basin (`linslam.linear.headings`). "linear": the positions given
-the recovered rotations (`refine.position_system`), the exact
+the recovered rotations (`gauss_newton.position_system`), the exact
 minimiser of GTSAM's objective over the positions with the rotations held. "gauss-newton":
 then `gauss_newton_steps` Gauss-Newton steps of the full SE(2) problem, each solved by a
 factorization ("direct"), by preconditioned conjugate gradients ("pcg") or, after a factored
 first step, by conjugate gradients preconditioned with that factor ("reuse";
 `linslam.linear.truncated`), and applied to the poses ("pose") or to the headings alone with
-the positions solved exactly at them ("rotation", `refine.gauss_newton_step`); then, with
+the positions solved exactly at them ("rotation", `gauss_newton.gauss_newton_step`); then, with
 `final_position_solve` after "pose" steps, the positions once more given the final
 rotations. Holding the rotations, the position solve is exact, so that last solve
 never raises the objective (it is kept only when it lowers it, which guards against rounding).
@@ -25,15 +25,15 @@ import numpy as np
 from linslam import se2
 from linslam.graph import PoseGraph
 from linslam.linear.config import LinearConfig
-from linslam.linear.headings import heading_solve
-from linslam.linear.laplacian import translation_laplacian
-from linslam.linear.refine import (
+from linslam.linear.gauss_newton import (
     EdgeSystem,
     gauss_newton_step,
     gauss_newton_system,
     objective,
     poses_at_headings,
 )
+from linslam.linear.headings import heading_solve
+from linslam.linear.laplacian import translation_laplacian
 from linslam.linear.truncated import (
     PcgStep,
     factor_preconditioner,
@@ -74,14 +74,15 @@ def refine_estimate(
     rows: PositionRows | None,
 ) -> Refined:
     """Run `config`'s refinement from the rotations `theta` and the virtual positions."""
-    if config.position_refinement == "none":
+    solver, ordering = config.solver_options.solver, config.solver_options.ordering
+    if config.refine.position_refinement == "none":
         return Refined(se2.from_heading(positions, theta), None, 0, "")
-    if config.heading_solve:
-        theta = heading_solve(graph, theta, anchor, config.solver, config.ordering)
+    if config.refine.heading_solve:
+        theta = heading_solve(graph, theta, anchor, solver, ordering)
     poses, position_factor = poses_at_headings(
-        graph, theta, fixed_anchor, positions[anchor], config.solver, rows, config.ordering
+        graph, theta, fixed_anchor, positions[anchor], solver, rows, ordering
     )
-    if config.position_refinement != "gauss-newton":
+    if config.refine.position_refinement != "gauss-newton":
         return Refined(poses, None, 0, "")
 
     cg_steps: list[PcgStep] = []
@@ -89,12 +90,12 @@ def refine_estimate(
     alphas: list[float] = []
     before: float | None = None
     after: float | None = None
-    rotation = config.gauss_newton_update == "rotation"
-    for _ in range(config.gauss_newton_steps):
+    rotation = config.refine.gauss_newton_update == "rotation"
+    for _ in range(config.refine.gauss_newton_steps):
         poses, cost_in, after, alpha = gauss_newton_step(
-            graph, poses, fixed_anchor, config.solver, extra=rows,
-            ordering=config.ordering, cost_before=after, delta_at=delta_at,
-            update=config.gauss_newton_update,
+            graph, poses, fixed_anchor, solver, extra=rows,
+            ordering=ordering, cost_before=after, delta_at=delta_at,
+            update=config.refine.gauss_newton_update,
             anchor_position=complex(poses[anchor, 0], poses[anchor, 1]),
         )
         before = cost_in if before is None else before
@@ -117,10 +118,10 @@ def refine_estimate(
     if rotation:  # the positions are already the exact solve at the final headings
         if alphas[0] > 0:
             message += "; positions solved at the step's headings"
-    elif config.final_position_solve:
+    elif config.refine.final_position_solve:
         candidate, _ = poses_at_headings(
             graph, poses[:, 2], fixed_anchor, complex(poses[anchor, 0], poses[anchor, 1]),
-            config.solver, rows, config.ordering,
+            solver, rows, ordering,
         )
         final_cost = objective(graph, candidate, rows)
         kept = final_cost < after
@@ -139,37 +140,38 @@ def step_solver(
     position_factor: EdgeSystem | None,
     record: list[PcgStep],
 ) -> Callable[[FloatArray], FloatArray] | None:
-    """The Gauss-Newton step of `config.gauss_newton_solver` as a function of the poses (None:
-    the exact, factored step); truncated steps are appended to `record`."""
-    iterations = config.gauss_newton_cg_iterations
-    if config.gauss_newton_solver == "reuse":
+    """The Gauss-Newton step of `config.refine.gauss_newton_solver` as a function of the poses
+    (None: the exact, factored step); truncated steps are appended to `record`."""
+    solver, ordering = config.solver_options.solver, config.solver_options.ordering
+    iterations = config.refine.gauss_newton_cg_iterations
+    if config.refine.gauss_newton_solver == "reuse":
         first: list[EdgeSystem] = []
 
         def reuse(T: FloatArray) -> FloatArray:
             if not first:
                 first.append(gauss_newton_system(
-                    graph, T, fixed_anchor, config.solver, rows, config.ordering
+                    graph, T, fixed_anchor, solver, rows, ordering
                 ))
                 return np.asarray(first[0].step()).reshape(-1, 3)
-            step = pcg_delta(graph, T, fixed_anchor, first[0], iterations, config.solver, rows,
-                             config.ordering)
+            step = pcg_delta(graph, T, fixed_anchor, first[0], iterations, solver, rows,
+                             ordering)
             record.append(step)
             return step.delta
 
         return reuse
-    if config.gauss_newton_solver != "pcg":
+    if config.refine.gauss_newton_solver != "pcg":
         return None
     if rows is None and fixed_anchor is not None:
         precondition = laplacian_preconditioner(
-            translation_laplacian(graph, fixed_anchor, config.solver, config.ordering)
+            translation_laplacian(graph, fixed_anchor, solver, ordering)
         )
     else:  # GPS rows: the position solve's own factor holds them
         assert position_factor is not None  # with rows the 2n system is always factored
         precondition = factor_preconditioner(position_factor)
 
     def pcg(T: FloatArray) -> FloatArray:
-        step = pcg_delta(graph, T, fixed_anchor, precondition, iterations, config.solver, rows,
-                         config.ordering)
+        step = pcg_delta(graph, T, fixed_anchor, precondition, iterations, solver, rows,
+                         ordering)
         record.append(step)
         return step.delta
 

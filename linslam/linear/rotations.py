@@ -9,7 +9,7 @@ R = V diag(1, det(V U^T)) U^T (the diag fixes a reflection that degenerate, e.g.
 point sets give), and the frame's rotation in the global frame is R^-1 = R^T. In the plane
 that optimum has a closed form, theta_i = arg sum_k P_k conj(Q_k) (`closed_form_angles`), which
 `rotations_svd` computes for all nodes at once: one complex `bincount` instead of n batched
-2x2 SVDs (on manhattan.g2o 0.3 ms against 5 ms). The SVD form (`kabsch_rotations`) is kept as
+2x2 SVDs. The SVD form (`kabsch_rotations`) is kept as
 the tests' reference for the paper's formulation.
 
 "direct" reads the rotation off the virtual points instead: theta_i = arg(p_ix - p_i).

@@ -15,8 +15,7 @@ second matrix with the same pattern and new values is only refactored numericall
 (`Factor.cholesky`, a copy of the cached symbolic factor). A matrix already in a fill-reducing
 order (`preordered=True`, as `structure.BlockPattern` builds them) is analysed with the natural
 ordering. The simplicial LDL^T factorization is used: on these graphs' normal matrices it is
-faster than the supernodal one (city10000's complex matrix, one BLAS thread: 25 ms numeric
-against 51 ms with AMD).
+faster than the supernodal one.
 """
 
 from __future__ import annotations
@@ -33,7 +32,8 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from linslam.errors import InputError, SolverError
-from linslam.linear.structure import LRU, Ordering
+from linslam.linear.factor_cache import _SYMBOLIC, _cholmod
+from linslam.linear.structure import Ordering
 from linslam.types import FloatArray
 
 Solver = Literal["auto", "cholmod", "scipy"]
@@ -43,20 +43,6 @@ SUPERNODAL_ABOVE = 60_000
 
 #: a unit-diagonal matrix whose factor has a pivot below this is numerically rank-deficient
 PIVOT_MIN = 1e-14
-
-try:  # optional dependency
-    from sksparse import cholmod as _cholmod
-except ImportError:  # pragma: no cover - depends on the installation
-    _cholmod = None
-
-
-_SYMBOLIC: LRU[object] = LRU()
-
-
-def clear_symbolic_cache() -> None:
-    """Forget the cached symbolic factorizations."""
-    _SYMBOLIC.clear()
-
 
 def pattern_digest(M: sp.csc_matrix) -> bytes:
     """A digest of a CSC matrix's shape and pattern."""
@@ -68,7 +54,8 @@ def pattern_digest(M: sp.csc_matrix) -> bytes:
 
 
 def cholmod_available() -> bool:
-    """True when scikit-sparse's CHOLMOD can be imported."""
+    """True when scikit-sparse's CHOLMOD can be imported (this module's handle, which tests
+    may replace)."""
     return _cholmod is not None
 
 

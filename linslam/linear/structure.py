@@ -18,16 +18,15 @@ from __future__ import annotations
 
 import hashlib
 import weakref
-from collections import OrderedDict
-from collections.abc import Hashable
 from dataclasses import dataclass
 from functools import cache, cached_property
-from typing import Literal, TypeVar
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from linslam.linear.factor_cache import LRU, _cholmod, clear_symbolic_cache
 from linslam.types import FloatArray, IntArray, SparseIndexArray
 
 Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
@@ -35,11 +34,8 @@ Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
 COLAMD, none ("natural", the node order of the file), or "auto": up to `METIS_ABOVE` nodes
 whichever of `AUTO_CANDIDATES` gives the node graph's Cholesky factor fewer flops (sum of the
 squared column counts; every block system's factor has k^3 times as many, so the choice
-carries over), METIS beyond (on a 100,000-pose Manhattan-like graph METIS's factor takes 2.3x
-fewer flops than AMD's, and comparing would cost an analysis more). Measured: on city10000
-NESDIS's node factor takes 2.74e6 flops against AMD's 3.34e6 and its 3n x 3n Gauss-Newton
-factorization 56 against 67 ms; on manhattan.g2o and intel AMD's is the cheaper (2.55e5
-against 2.81e5, 4.65e4 against 5.04e4)."""
+carries over), METIS beyond (on large graphs METIS's factor takes far fewer flops, and
+comparing would cost an analysis more)."""
 
 #: "auto" ordering: METIS for node graphs of more nodes than this
 METIS_ABOVE = 50_000
@@ -52,35 +48,6 @@ OPERATOR_MAX = 4_000_000
 
 #: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
 AUTO_CANDIDATES: tuple[Ordering, ...] = ("amd", "nesdis")
-
-#: how many entries each cache keeps: a linear-best solve uses two patterns (k = 2 and 3) and
-#: three symbolic factors per graph, so 32 serves the five orderings of `experiments.bench
-#: --orderings` interleaved on two graphs without evicting what the next round needs (8 did
-#: not, and re-analysed in every round)
-CACHE_SIZE = 32
-
-_T = TypeVar("_T")
-
-
-class LRU(OrderedDict[Hashable, _T]):
-    """A small least-recently-used cache."""
-
-    def __init__(self, size: int = CACHE_SIZE) -> None:
-        super().__init__()
-        self.size = size
-
-    def fetch(self, key: Hashable) -> _T | None:
-        if key in self:
-            self.move_to_end(key)
-            return self[key]
-        return None
-
-    def store(self, key: Hashable, value: _T) -> _T:
-        self[key] = value
-        while len(self) > self.size:
-            self.popitem(last=False)
-        return value
-
 
 _ORDERINGS: LRU[IntArray] = LRU()
 _PATTERNS: LRU[BlockPattern] = LRU()
@@ -128,8 +95,6 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto")
     Computed by CHOLMOD's analysis of the node graph's pattern; the identity for "natural" or
     without scikit-sparse. Cached by the graph structure.
     """
-    from linslam.linear.sparse_solve import _cholmod
-
     if ordering == "natural" or _cholmod is None or n <= 1:
         return np.arange(n)
     if ordering == "auto" and n > METIS_ABOVE:
@@ -149,8 +114,6 @@ def cheapest_ordering(i: IntArray, j: IntArray, n: int) -> tuple[Ordering, IntAr
     flops, and its permutation. The factor is of a positive definite matrix with the node
     graph's pattern (its Laplacian plus twice the identity), numeric, so that the column counts
     are the factor's own."""
-    from linslam.linear.sparse_solve import _cholmod
-
     assert _cholmod is not None
     A = node_adjacency(i, j, n)
     degree = np.diff(A.indptr).astype(np.float64)
@@ -330,7 +293,7 @@ class BlockPattern:
         indices = (parts * np.take(both, layout, axis=1) + rows).astype(index_type).ravel()
         shape = (parts * (self.nnz + 1), m * len(counts))
         # written column by column (no sort), kept row by row: the product then gathers
-        # instead of scattering (on city10000's Gauss-Newton system 1.4 against 2.0 ms)
+        # instead of scattering (cheaper on large Gauss-Newton systems)
         S = sp.csc_matrix((np.tile(values, m), indices, indptr.astype(index_type)), shape)
         return sp.csr_matrix(S)
 
@@ -472,8 +435,7 @@ def block_pattern(
 
     The pattern is the node graph's (reduced, permuted) pattern with every entry expanded to a
     dense k x k block, so it is computed from the node-level pattern (`node_pattern`, shared by
-    every k) arithmetically, never from the m (2k)^2 unknown pairs (on a 100,000-pose graph
-    0.06 s for k = 3, against 1.4 s).
+    every k) arithmetically, never from the m (2k)^2 unknown pairs.
     """
     key = (edges_key(i, j, n), k, fixed, ordering)
     hit = _PATTERNS.fetch(key)
@@ -530,8 +492,6 @@ def block_pattern(
 
 def clear_caches() -> None:
     """Forget every cached ordering and pattern (and `sparse_solve`'s symbolic factors)."""
-    from linslam.linear.sparse_solve import clear_symbolic_cache
-
     _ORDERINGS.clear()
     _EDGE_KEYS.clear()
     _NODE_PATTERNS.clear()

@@ -22,19 +22,12 @@ from factors that are cheap or already there:
 later step with that factor instead.
 
 Every iterate of CG from zero lowers the quadratic model, so the truncated step is a descent
-direction and `refine.gauss_newton_step` halves it like the exact one. The iteration count is
+direction and `gauss_newton.gauss_newton_step` halves it like the exact one. The iteration count is
 fixed, not a tolerance, so the result is a deterministic function of the input.
 
-Measured (`best_preset`'s docstring, experiments/results/choose_linear_best.json): two steps of
-10 iterations reach f/f* 1.0004 / 1.0012 / 1.0001 on intel / manhattan / city10000, where one
-exact step leaves 1.0005 / 1.027 / 1.0027, but the ATE against the optimum is 0.02 / 0.13 /
-0.005 m against 0.0008 / 0.0045 / 0.0029 m, and 4 % worse against the truth on the generated
-graphs (worst 89 %): block-preconditioned CG fixes the local error and leaves the long-wavelength
-one, which costs little in f. It is a knob, not the preset. At scale it is mixed: on
-30,000-pose Manhattan-like graphs (seeds 0 / 1, two steps and the final position solve each) f
-is 26,085 / 27,134 against 85,913 / 27,043 with exact steps and the ATE against the truth 9.6
-/ 2.0 m against 10.0 / 0.8 m; with two BLAS threads it is not faster than the supernodal
-factorization at 300,000 poses.
+Block-preconditioned CG fixes the local error and leaves the long-wavelength one, which costs
+little in f and much in ATE, so it is a knob, not the preset; the measurements are in
+experiments/results/linear_best_evidence.md.
 """
 
 from __future__ import annotations
@@ -48,8 +41,8 @@ import scipy.sparse as sp
 
 from linslam import se2
 from linslam.graph import PoseGraph
+from linslam.linear.gauss_newton import EdgeSystem, edge_gradient, edge_normal_blocks
 from linslam.linear.laplacian import TranslationLaplacian
-from linslam.linear.refine import EdgeSystem, edge_gradient, edge_normal_blocks
 from linslam.linear.sparse_solve import Solver, factorize, resolve_solver
 from linslam.linear.structure import Ordering, block_pattern
 from linslam.types import FloatArray
@@ -107,7 +100,7 @@ def pcg_delta(
     `positions` preconditions the position unknowns (`laplacian_preconditioner`,
     `factor_preconditioner`, built on the same graph, held node and ordering), with a factor of
     H's rotation block for the rotations; or it is an earlier step's factored Gauss-Newton
-    system (`refine.factor_edge_system`, same held node and ordering), whose factor then
+    system (`gauss_newton.factor_edge_system`, same held node and ordering), whose factor then
     preconditions the whole step. `extra` (GPS rows) adds its normal equations to H and g, as
     in the exact step.
     """

@@ -5,13 +5,15 @@ paths: parallel edges and paths of two and three edges (`paths`), preferring edg
 prior outlier probability from their variance (the paper's three-level rule). Per component,
 an IQR fence over those alternatives decides (`detect`). `remove_outliers(graph, knobs)` gives
 the kept-edge mask, per-edge support counts and fence distances, and precision and recall where
-the graph has labels; `solve_with_removal` runs it in front of a back-end (`linear-*` and
-`gtsam-lm` and its robust variants do so with `--set outlier_removal=true`).
+the graph has labels; `solve_with_removal` runs it in front of a back-end. The registry
+(`linslam.methods`) applies it as one phase before the solve of every method that accepts it
+(`linear-*`, `gtsam-lm` and its robust variants, `gtsam-gnc`; `--set outlier_removal=true`).
 
 A loop closure with no short path beside it (a false closure between unrelated places, or a
 genuine closure of a long loop) is tested instead against the estimate of the verified graph,
 by a chi-square test with the relative pose's marginal covariance (`verify`, beyond the paper;
-`outlier_unsupported="verify"`, the default).
+`outlier_unsupported="verify"`, the default). The estimator of that graph is an argument: this
+package solves nothing itself and imports no back-end.
 
 Where it cannot work: it verifies an edge by its neighbourhood, so a group of mutually
 consistent false closures (Vertigo's `group` policies, a stretch mistaken for another) supports
@@ -29,18 +31,32 @@ from linslam.outliers.detect import (
     remove_outliers,
     solve_with_removal,
 )
-from linslam.outliers.knobs import OutlierKnobs, UnsupportedPolicy, validate_outlier_knobs
+from linslam.outliers.options import (
+    OutlierKnobs,
+    OutlierOptions,
+    UnsupportedPolicy,
+    validate_outlier_knobs,
+)
 from linslam.outliers.paths import Alternatives, alternatives, odometry_mask
-from linslam.outliers.verify import Verification, relative_covariances, verify_unsupported
+from linslam.outliers.verify import (
+    Verification,
+    VerifiedEstimator,
+    VerifiedSolution,
+    relative_covariances,
+    verify_unsupported,
+)
 
 __all__ = [
     "MAX_PASSES",
     "Alternatives",
     "Fences",
     "OutlierKnobs",
+    "OutlierOptions",
     "OutlierResult",
     "UnsupportedPolicy",
     "Verification",
+    "VerifiedEstimator",
+    "VerifiedSolution",
     "alternatives",
     "detection_diagnostics",
     "detection_scores",

@@ -23,30 +23,13 @@ needs a connected verified graph). With `outlier_iterate` the fence test is repe
 the kept edges as support until the kept set stops changing, or no selected path used an edge
 it lost (the next pass would decide the same), at most `MAX_PASSES` times.
 
-Defaults, measured on the manhattan generator at its default size (3500 poses, about 2500
-loop closures) with 5 % / 10 % false loop closures of each Vertigo policy, seeds 0-4
-(precision / recall of the removal, pooled over the seeds; `outlier_max_length` 5, iterate):
-
-    policy        verify (default)             drop          keep
-    random        1.000 / 1.000, 1.000 / 0.999   0.45 / 1.00   1.00 / 0.02
-    local         1.000 / 0.998, 0.997 / 0.992   0.45 / 0.99   0.95 / 0.23
-    group         0.164 / 0.287, 0.231 / 0.282   0.17 / 0.28   0.39 / 0.09
-    local-group   0.222 / 0.281, 0.287 / 0.295   0.17 / 0.29   0.37 / 0.14
-
-("drop" and "keep" pooled over both ratios.) Under "drop" and "keep" precision is bounded by
-support, not by the fences: a random false closure lies on no short cycle, and neither do the
-genuine closures without a cycle of at most `outlier_max_length` edges (18 % of them at 4, 4 %
-at 5), so "drop" removes both and "keep" neither; "verify" tells them apart. With "verify" the
-length matters less for random and local outliers (length 4: 0.998-0.999 / 1.000; the paper's
-3: 1.000 / 0.998-0.999) but more for the time, because every unsupported closure costs three
-solves with the Gauss-Newton factor: on city10000 the whole step takes 0.80 s at length 5
-(17 closures tested), 1.07 s at 4 (153) and 5.1 s at 3 (1571). (`min_support` 2 and no
-iteration were worse in the "drop" sweep.) Verified edges are decided well: with the
-propagated-noise floor almost no supported genuine edge is flagged. Group outliers (a + k,
-b + k) with one shared false transform support each other through the 3-edge paths
-a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them, and once accepted they bend
-the estimate the unsupported closures are tested against; that is a limit of the method, not
-of its knobs.
+Under "drop" and "keep" precision is bounded by support, not by the fences: a random false
+closure lies on no short cycle, and neither do the genuine closures without a cycle of at most
+`outlier_max_length` edges, so "drop" removes both and "keep" neither; "verify" tells them
+apart. Group outliers (a + k, b + k) with one shared false transform support each other through
+the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them: a limit of the
+method, not of its knobs. The measurements behind the defaults are in
+experiments/results/linear_best_evidence.md.
 """
 
 from __future__ import annotations
@@ -63,7 +46,7 @@ from scipy.sparse.csgraph import connected_components
 from linslam import se2
 from linslam.estimate import Estimate
 from linslam.graph import EdgeKind, PoseGraph
-from linslam.outliers.knobs import OutlierKnobs
+from linslam.outliers.options import OutlierOptions
 from linslam.outliers.paths import (
     Alternatives,
     alternatives,
@@ -75,14 +58,14 @@ from linslam.outliers.paths import (
     subset,
     sym6,
 )
-from linslam.outliers.verify import verify_unsupported
+from linslam.outliers.verify import VerifiedEstimator, verify_unsupported
 from linslam.types import BoolArray, FloatArray, IntArray
 
 #: most passes of the iterated test (`outlier_iterate`)
 MAX_PASSES = 10
 
 
-def prior_probabilities(graph: PoseGraph, knobs: OutlierKnobs) -> FloatArray:
+def prior_probabilities(graph: PoseGraph, knobs: OutlierOptions) -> FloatArray:
     """p_ij by the paper's three-level rule on sigma^2 = mean of the covariance diagonal."""
     if graph.n_edges == 0:
         return np.zeros(0)
@@ -261,7 +244,7 @@ def _restore_bridges(graph: PoseGraph, kept: BoolArray) -> tuple[BoolArray, int]
 
 def _affected(
     graph: PoseGraph, support: BoolArray, previous: BoolArray, alt: Alternatives,
-    knobs: OutlierKnobs,
+    knobs: OutlierOptions,
 ) -> IntArray | None:
     """The edges whose alternatives can change when the support shrinks from `previous` to
     `support`: those whose selected paths used a lost edge (losing candidates an edge did not
@@ -288,7 +271,7 @@ def _alternatives(
     alt: Alternatives | None,
     affected: IntArray | None,
     prior: FloatArray,
-    knobs: OutlierKnobs,
+    knobs: OutlierOptions,
 ) -> Alternatives:
     """The alternatives on `support`: all enumerated (`alt` or `affected` None), or `alt` with
     the `affected` edges' enumerated again (`_affected`)."""
@@ -299,9 +282,17 @@ def _alternatives(
     return concatenate([subset(alt, ~np.isin(alt.edge, affected)), fresh])
 
 
-def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> OutlierResult:
-    """Run the removal on `graph` (module docstring); `knobs` defaults to `OutlierKnobs()`."""
-    knobs = knobs or OutlierKnobs()
+def remove_outliers(
+    graph: PoseGraph,
+    knobs: OutlierOptions | None = None,
+    estimate: VerifiedEstimator | None = None,
+) -> OutlierResult:
+    """Run the removal on `graph` (module docstring); `knobs` defaults to `OutlierOptions()`.
+
+    `estimate` solves the verified graph for the chi-square test of unsupported closures
+    (`outlier_unsupported="verify"`); it is needed only when there are such closures to test,
+    and a `ValueError` says so when it is missing then."""
+    knobs = knobs or OutlierOptions()
     t0 = time.perf_counter()
     m = graph.n_edges
     prior = prior_probabilities(graph, knobs)
@@ -332,7 +323,14 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
     if knobs.outlier_unsupported == "verify":
         tested = np.flatnonzero(unsupported & ~odometry & ~kept)
         if len(tested):
-            check = verify_unsupported(graph, kept, tested, knobs.outlier_verify_alpha)
+            if estimate is None:
+                raise ValueError(
+                    'outlier_unsupported="verify" needs an estimator of the verified graph '
+                    "(remove_outliers(..., estimate=...); the registry passes linear-best's)"
+                )
+            check = verify_unsupported(
+                graph, kept, tested, knobs.outlier_verify_alpha, estimate
+            )
             chi2[tested] = check.chi2
             kept[tested[check.accepted]] = True
     removed = np.flatnonzero(~kept)
@@ -344,9 +342,13 @@ def remove_outliers(graph: PoseGraph, knobs: OutlierKnobs | None = None) -> Outl
 
 
 def solve_with_removal(
-    graph: PoseGraph, knobs: OutlierKnobs, solve: Callable[[PoseGraph], Estimate]
+    graph: PoseGraph,
+    knobs: OutlierOptions,
+    solve: Callable[[PoseGraph], Estimate],
+    estimate: VerifiedEstimator | None = None,
 ) -> Estimate:
-    """`solve(graph)`, or with `knobs.outlier_removal` `solve` on the kept edges.
+    """`solve(graph)`, or with `knobs.outlier_removal` `solve` on the kept edges (`estimate`:
+    as for `remove_outliers`).
 
     The removal time is the phase `outlier_removal` and is added to `solve_s`. Per-edge
     diagnostics of the back-end (`weights`, `rejected_edges`, `outliers`) are mapped back to
@@ -355,7 +357,7 @@ def solve_with_removal(
     """
     if not knobs.outlier_removal:
         return solve(graph)
-    result = remove_outliers(graph, knobs)
+    result = remove_outliers(graph, knobs, estimate)
     est = solve(graph.with_edges(result.kept))
     kept_idx = np.flatnonzero(result.kept)
     diag = dict(est.diagnostics)

@@ -30,6 +30,7 @@ import numpy as np
 
 from linslam import se2
 from linslam.graph import PoseGraph
+from linslam.information import covariances
 from linslam.types import BoolArray, FloatArray, IntArray
 
 #: longest path `alternatives` composes (3 is the paper's; 4 and 5 are beyond the paper)
@@ -54,14 +55,6 @@ class Adjacency:
     """1 for a non-odometry edge, 0 for odometry (the tie-break of path selection)."""
     cov: FloatArray
     """(6, h) first-order covariance of `transform` in the row's frame (rows `XX`..`YT`)."""
-
-
-def covariances(information: FloatArray) -> FloatArray:
-    """C = I^-1 of every edge: `linslam.linear.variance.covariances`, imported at call time
-    because `linslam.linear.config` inherits this package's knobs."""
-    from linslam.linear.variance import covariances as inverse_information
-
-    return inverse_information(information)
 
 
 def odometry_mask(graph: PoseGraph) -> BoolArray:

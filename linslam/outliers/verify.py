@@ -6,10 +6,10 @@ between unrelated places through, "drop" removes the genuine unsupported closure
 `outlier_unsupported="verify"` judges them by the whole graph instead of a neighbourhood:
 
 1. the verified graph (odometry and the supported edges inside their fences, made connected
-   by `detect._restore_bridges`) is solved as `linear-best` solves it: the linear back-end
-   with L = 300, propagated variances and the linear position refinement, then one
-   Gauss-Newton step on the edges (its normal matrix H at the linear estimate, factored once,
-   serves the step and step 2);
+   by `detect._restore_bridges`) is solved by the estimator the caller passes
+   (`VerifiedEstimator`; the registry passes `linear-best` up to and with its Gauss-Newton
+   step, `linslam.linear.verification`), which also returns its Gauss-Newton normal matrix H
+   factored at the estimate;
 2. each unsupported loop closure (i, j, z) gives its residual r = Log(z^-1 T_i^-1 T_j) at that
    estimate and the residual's predicted covariance S = Sigma_z + J H^-1 J^T, J = dr/d(T_i, T_j)
    (`se2.residual_jacobians`), the marginal covariance of the relative pose in the verified
@@ -17,27 +17,24 @@ between unrelated places through, "drop" removes the genuine unsupported closure
 3. it is accepted when r^T S^-1 r is at most the (1 - `outlier_verify_alpha`) quantile of
    chi2(3), and rejected otherwise.
 
-A genuine closure's statistic then follows chi2(3) whatever the distance between i and j: on
-the generator's Manhattan graphs (3500 poses, 10 % random false closures, seeds 0-2) the 557
-genuine unsupported closures had median 2.3 (chi2(3): 2.37) and maximum 12.5, the 678 false
-ones minimum 97. The test trusts the information matrices of the file (as the fences' floor
-does): information overstated by a factor s multiplies every statistic by s. It cannot help
-where the verified graph itself holds mutually consistent false closures (Vertigo's groups):
-they bend the estimate that the test is made against.
+A genuine closure's statistic then follows chi2(3) whatever the distance between i and j. The
+test trusts the information matrices of the file (as the fences' floor does): information
+overstated by a factor s multiplies every statistic by s. It cannot help where the verified
+graph itself holds mutually consistent false closures (Vertigo's groups): they bend the
+estimate that the test is made against.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2 as chi2_distribution
 
 from linslam import se2
-from linslam.cost import graph_cost
 from linslam.graph import PoseGraph, require_connected
 from linslam.types import BoolArray, FloatArray, IntArray
 
@@ -61,16 +58,22 @@ class Verification:
     """Wall time: the verified graph's solve, the factorization and the covariances."""
 
 
-def verified_estimate(graph: PoseGraph) -> FloatArray:
-    """`linear-best` on `graph` (connected) up to its Gauss-Newton step, which
-    `verify_unsupported` takes itself: the poses in the graph's frame."""
-    # imported here: the linear back-end runs outlier removal itself (linslam.linear.backend
-    # imports linslam.outliers), so a module-level import would be circular
-    from linslam.linear.backend import solve_linear
-    from linslam.linear.config import best_preset
+@dataclass(frozen=True)
+class VerifiedSolution:
+    """What the test needs of the verified graph: an estimate and its factored normal matrix."""
 
-    config = replace(best_preset(), position_refinement="linear")
-    return solve_linear(graph, config).poses
+    poses: FloatArray
+    """(n, 3) the estimate the residuals are taken at."""
+    cost: float
+    """GTSAM's objective of the verified graph at `poses`."""
+    solve_reduced: Callable[[FloatArray], NDArray[np.floating]]
+    """H^-1 applied to a block (size, r) in the reduced order (H: Gauss-Newton normal matrix)."""
+    index: IntArray
+    """(3 n,) reduced position of each node-major unknown (-1 for the held anchor)."""
+
+
+VerifiedEstimator = Callable[[PoseGraph], VerifiedSolution]
+"""estimate(verified graph) -> `VerifiedSolution`; the caller chooses the back-end."""
 
 
 def relative_covariances(
@@ -118,33 +121,24 @@ def relative_covariances(
 
 
 def verify_unsupported(
-    graph: PoseGraph, kept: BoolArray, tested: IntArray, alpha: float
+    graph: PoseGraph, kept: BoolArray, tested: IntArray, alpha: float,
+    estimate: VerifiedEstimator,
 ) -> Verification:
-    """The test of the module docstring for the edges `tested` of `graph`, against the graph
-    of the `kept` edges (connected when `graph` is; `SolverInputError` when it is not)."""
-    from linslam.linear.refine import factor_edge_system
-
+    """The test of the module docstring for the edges `tested` of `graph`, against `estimate`
+    of the graph of the `kept` edges (connected when `graph` is; `SolverInputError` when it is
+    not)."""
     t0 = time.perf_counter()
     require_connected(graph, 'outlier removal (outlier_unsupported="verify")')
-    sub = graph.with_edges(kept)
-    poses = verified_estimate(sub)
-    e, A_i, A_j = se2.residual_jacobians_at(poses, sub.i, sub.j, sub.measurement)
-    system = factor_edge_system(
-        sub.i, sub.j, sub.n_poses, A_i, A_j, sub.information, e, sub.anchor,
-        what="outlier verification: the verified graph's Gauss-Newton system",
-    )
-    cost = graph_cost(sub, poses)
-    stepped = se2.compose(poses, se2.exp(system.step().reshape(-1, 3)))
-    cost_stepped = graph_cost(sub, stepped)
-    if cost_stepped < cost:
-        poses, cost = stepped, cost_stepped
+    solution = estimate(graph.with_edges(kept))
+    poses = solution.poses
     r, J_i, J_j = se2.residual_jacobians(
         poses[graph.i[tested]], poses[graph.j[tested]], graph.measurement[tested]
     )
     S = relative_covariances(
-        J_i, J_j, graph.i[tested], graph.j[tested], system.factorization.solve,
-        system.pattern.index,
+        J_i, J_j, graph.i[tested], graph.j[tested], solution.solve_reduced, solution.index,
     ) + np.linalg.inv(graph.information[tested])
     stat = np.einsum("ka,ka->k", r, np.linalg.solve(S, r[:, :, None])[:, :, 0])
     threshold = float(chi2_distribution.ppf(1.0 - alpha, 3))
-    return Verification(stat, stat <= threshold, threshold, cost, time.perf_counter() - t0)
+    return Verification(
+        stat, stat <= threshold, threshold, solution.cost, time.perf_counter() - t0
+    )

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import baselines.gtsam_backends  # noqa: F401  (registers the methods)
+from linslam.config import to_dict
 from linslam.cost import edge_residuals, graph_cost
 from linslam.errors import SolverError
 from linslam.graph import PoseGraph
@@ -95,7 +96,7 @@ def test_noise_free_graph_gives_the_truth_for_every_method(name):
     assert est.status in ("converged", "ok"), est.message
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
     assert graph_cost(graph, est.poses) < 1e-8
-    assert est.config == dataclasses.asdict(get_method(name).default_config())
+    assert est.config == to_dict(get_method(name).config())
 
 
 @pytest.mark.parametrize("name", _usable(["lago", *LEAST_SQUARES]))

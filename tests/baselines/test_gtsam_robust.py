@@ -9,7 +9,6 @@ import pytest
 from baselines.gtsam_gnc import GncConfig, solve_gnc
 from baselines.gtsam_optim import LMConfig, solve_lm
 from baselines.gtsam_robust import (
-    CauchyLMConfig,
     DcsLMConfig,
     cauchy_weight,
     dcs_weight,
@@ -20,7 +19,7 @@ from baselines.gtsam_robust import (
 )
 from linslam.cost import edge_costs
 from linslam.graph import EdgeKind
-from linslam.methods import solve
+from linslam.methods import get_method, solve, verification_estimator
 from linslam.outliers import OutlierKnobs, remove_outliers
 from tests.baselines.test_gtsam_gnc import planted_graph
 from tests.baselines.test_gtsam_graph import pose_diff, relative_to_first
@@ -67,6 +66,9 @@ def test_robust_methods_report_the_planted_outliers(planted, solver):
         np.flatnonzero(d["weights"] < (0.5 if solver is solve_gnc else 0.1)), rejected
     )
 
+#: the estimator of the verified graph the registry passes to the removal
+VERIFY = verification_estimator()
+
 
 def test_kernel_weights_are_those_at_the_result(planted):
     graph, bad = planted
@@ -93,9 +95,10 @@ def test_gnc_honours_odometry_as_known_inliers_by_default(planted):
 
 def test_outlier_removal_in_front_of_lm_solves_on_the_kept_edges(planted):
     graph, bad = planted
-    config = LMConfig(outlier_removal=True, relative_error_tol=1e-10)
-    est = solve_lm(graph, config)
-    removal = remove_outliers(graph, config)
+    method = get_method("gtsam-lm")
+    config = method.config({"outlier_removal": "true", "relative_error_tol": "1e-10"})
+    est = method.solve(graph, config)
+    removal = remove_outliers(graph, config.removal, estimate=VERIFY)
     assert est.diagnostics["rejected_edges"] == removal.rejected.tolist()
     assert set(bad.tolist()) <= set(removal.rejected.tolist())
     kept = solve_lm(graph.with_edges(removal.kept), LMConfig(relative_error_tol=1e-10))
@@ -106,8 +109,8 @@ def test_outlier_removal_in_front_of_lm_solves_on_the_kept_edges(planted):
 def test_removal_in_front_of_a_robust_method_maps_its_rejections_back(planted):
     graph, bad = planted
     knobs = dict(outlier_removal=True, outlier_unsupported="keep")
-    est = solve_lm_cauchy(graph, CauchyLMConfig(**knobs))
-    removal = remove_outliers(graph, OutlierKnobs(**knobs))
+    est = solve(graph, "gtsam-lm-cauchy", {k: str(v).lower() for k, v in knobs.items()})
+    removal = remove_outliers(graph, OutlierKnobs(**knobs), estimate=VERIFY)
     w = est.diagnostics["weights"]
     assert w.shape == (graph.n_edges,)
     assert np.all(w[~removal.kept] == 0)

@@ -19,7 +19,7 @@ import pytest
 from linslam import io
 from linslam.linear.backend import solve_linear
 from linslam.linear.config import LinearConfig
-from linslam.linear.refine import gauss_newton_step
+from linslam.linear.gauss_newton import gauss_newton_step
 from linslam.metrics import trajectory_error
 
 

@@ -19,6 +19,7 @@ from linslam.graph import GpsFixes, PoseGraph
 from linslam.linear.backend import finish_linear, solve_linear, solve_virtual
 from linslam.linear.config import LinearConfig, best_preset
 from linslam.linear.equations import NODE_X, NODE_Y, build_edge_equations
+from linslam.linear.gauss_newton import gauss_newton_delta, refine_positions_linear
 from linslam.linear.gps import (
     Triangles,
     adjacent_triangles,
@@ -27,7 +28,6 @@ from linslam.linear.gps import (
     planar_fixes,
     triangle_accepted,
 )
-from linslam.linear.refine import gauss_newton_delta, refine_positions_linear
 from linslam.metrics import trajectory_error
 from tests.linslam.linear.builders import chain, tree_with_chords
 
@@ -228,7 +228,7 @@ def test_cross_sampler_finds_each_good_triangle_once_and_counts_draws():
 
 def test_one_threshold_named_p_thres():
     """Procedure 6's input line calls it k_thres, its tests p_thres: one knob, p_thres."""
-    names = {f.name for f in dataclasses.fields(LinearConfig)}
+    names = set(LinearConfig.flat_field_types())
     assert "p_thres" in names and "k_thres" not in names
     with pytest.raises(TypeError):
         LinearConfig(k_thres=2.0)  # type: ignore[call-arg]
@@ -339,7 +339,7 @@ def test_later_stages_include_the_gps_rows():
     theta = g.truth[:, 2] + rng.normal(0, 0.01, g.n_poses)
     # the position solve with the rows is the dense least squares of edges + rows
     p = refine_positions_linear(g, theta, None, 0j, extra=rows)
-    from linslam.linear.refine import rotation_matrices
+    from linslam.linear.gauss_newton import rotation_matrices
 
     z = g.measurement
     # Log's translation part V(omega)^-1 Rz^T (R_i^T (p_j - p_i) - t_z), linear in p

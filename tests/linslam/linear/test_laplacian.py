@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from linslam import se2
+from linslam.linear.gauss_newton import position_system
 from linslam.linear.laplacian import is_isotropic, translation_laplacian, translation_weights
-from linslam.linear.refine import position_system
 from tests.linslam.linear.builders import tree_with_chords
-from tests.linslam.linear.test_refine import dense_position_solve
+from tests.linslam.linear.test_gauss_newton import dense_position_solve
 
 
 def isotropic_information(rng: np.random.Generator, m: int) -> np.ndarray:

@@ -11,12 +11,12 @@ from linslam import se2
 from linslam.cost import graph_cost
 from linslam.linear.backend import solve_linear
 from linslam.linear.config import LinearConfig, best_preset
+from linslam.linear.gauss_newton import refine_positions_linear
 from linslam.linear.gps import gps_equations
-from linslam.linear.refine import refine_positions_linear
 from linslam.linear.refinement import refine_estimate
 from tests.linslam.linear.builders import tree_with_chords
+from tests.linslam.linear.test_gauss_newton import correlated_information
 from tests.linslam.linear.test_gps import with_gps
-from tests.linslam.linear.test_refine import correlated_information
 
 
 def rough_start(seed: int, n: int = 40, chords: int = 40, rotation_noise: float = 0.15):

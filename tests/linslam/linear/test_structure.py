@@ -12,7 +12,7 @@ from linslam.linear import structure
 from linslam.linear.backend import solve_anchored
 from linslam.linear.equations import build_edge_equations, substitute_nodes
 from linslam.linear.equations import stack as stack_systems
-from linslam.linear.refine import (
+from linslam.linear.gauss_newton import (
     assemble_normal,
     factor_edge_system,
     gauss_newton_delta,
@@ -74,7 +74,7 @@ def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering, k, fix
     H_full, _ = assemble_normal(g.i, g.j, Ai, Aj, W, np.zeros((m, k)), n)
     order = ordering if solver == "cholmod" else "natural"
     pattern = structure.block_pattern(g.i, g.j, n, k, fixed, order)
-    from linslam.linear.refine import edge_normal_blocks
+    from linslam.linear.gauss_newton import edge_normal_blocks
 
     H = pattern.matrix(edge_normal_blocks(Ai, Aj, W)).toarray()
     keep = pattern.index >= 0
@@ -227,7 +227,7 @@ def test_auto_ordering_takes_the_cheapest_candidate_factor():
 @pytest.mark.parametrize("k", [1, 2, 3])
 @pytest.mark.parametrize("complex_blocks", [False, True])
 def test_the_sparse_operator_assembles_what_bincount_scatters(k, complex_blocks, monkeypatch):
-    from linslam.linear.refine import edge_normal_blocks
+    from linslam.linear.gauss_newton import edge_normal_blocks
 
     g = noisy_graph(3)
     rng = np.random.default_rng(11)

@@ -12,14 +12,14 @@ from linslam import se2
 from linslam.cost import graph_cost
 from linslam.linear.backend import solve_linear
 from linslam.linear.config import LinearConfig, best_preset
-from linslam.linear.gps import gps_equations
-from linslam.linear.laplacian import translation_laplacian
-from linslam.linear.refine import (
+from linslam.linear.gauss_newton import (
     assemble_normal,
     gauss_newton_delta,
     gauss_newton_step,
     position_system,
 )
+from linslam.linear.gps import gps_equations
+from linslam.linear.laplacian import translation_laplacian
 from linslam.linear.truncated import (
     conjugate_gradients,
     factor_preconditioner,
@@ -28,8 +28,8 @@ from linslam.linear.truncated import (
 )
 from linslam.metrics import trajectory_error
 from tests.linslam.linear.builders import tree_with_chords
+from tests.linslam.linear.test_gauss_newton import correlated_information
 from tests.linslam.linear.test_gps import with_gps
-from tests.linslam.linear.test_refine import correlated_information
 
 
 def noisy_start(seed: int = 0, n: int = 30, chords: int = 25):

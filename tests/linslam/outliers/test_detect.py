@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from baselines.gtsam_optim import LMConfig
 from linslam import se2
-from linslam.config import apply_overrides
+from linslam.config import to_dict
 from linslam.errors import InputError
 from linslam.graph import EdgeKind
 from linslam.linear.backend import solve_linear
-from linslam.linear.config import LinearConfig, best_preset
+from linslam.linear.config import best_preset
+from linslam.methods import get_method, verification_estimator
 from linslam.metrics import trajectory_error
 from linslam.outliers import (
     OutlierKnobs,
@@ -22,6 +22,9 @@ from linslam.outliers import (
     remove_outliers,
 )
 from tests.linslam.linear.builders import graph_from_truth, random_walk
+
+#: the estimator of the verified graph the registry passes to the removal
+VERIFY = verification_estimator()
 
 SIGMA = np.array([0.02, 0.02, 0.01])
 INFO = np.diag(1 / SIGMA**2)
@@ -51,7 +54,9 @@ def plant(graph, edges, rng):
 def test_noise_free_graph_loses_no_edge(policy):
     graph = consecutive_closures(60, seed=0, noise=False)
     for L in (3, 5):
-        res = remove_outliers(graph, OutlierKnobs(outlier_unsupported=policy, outlier_max_length=L))
+        res = remove_outliers(
+            graph, OutlierKnobs(outlier_unsupported=policy, outlier_max_length=L), VERIFY
+        )
         assert len(res.rejected) == 0
         assert res.kept.all()
         assert np.all(res.fences.support >= 1)
@@ -63,7 +68,9 @@ def test_pure_odometry_chain_is_unverifiable_and_untouched(policy):
     rng = np.random.default_rng(1)
     truth = random_walk(30, rng)
     graph = graph_from_truth(truth, np.arange(29), np.arange(1, 30), INFO, noise_rng=rng)
-    res = remove_outliers(graph, OutlierKnobs(outlier_unsupported=policy, outlier_max_length=5))
+    res = remove_outliers(
+        graph, OutlierKnobs(outlier_unsupported=policy, outlier_max_length=5), VERIFY
+    )
     assert np.all(res.fences.support == 0)
     assert res.unsupported.all() and not res.flagged.any()
     assert res.kept.all() and len(res.rejected) == 0
@@ -76,7 +83,7 @@ def test_planted_outlier_is_found_by_its_support_and_fences(seed):
     graph = consecutive_closures(50, seed)
     bad = np.array([60 + seed * 5])  # a (k, k + 2) closure
     graph = plant(graph, bad, rng)
-    res = remove_outliers(graph, OutlierKnobs())
+    res = remove_outliers(graph, OutlierKnobs(), estimate=VERIFY)
     assert res.rejected.tolist() == bad.tolist()
     e = int(bad[0])
     assert res.fences.support[e] >= 3  # parallel-free, so 2- and 3-edge paths
@@ -97,9 +104,9 @@ def test_unsupported_loop_follows_the_policy_but_odometry_never_drops():
     i = np.r_[np.arange(39), 5]
     j = np.r_[np.arange(1, 40), 30]
     graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
-    keep = remove_outliers(graph, OutlierKnobs(outlier_unsupported="keep"))
-    drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
-    verify = remove_outliers(graph, OutlierKnobs(outlier_unsupported="verify"))
+    keep = remove_outliers(graph, OutlierKnobs(outlier_unsupported="keep"), estimate=VERIFY)
+    drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"), estimate=VERIFY)
+    verify = remove_outliers(graph, OutlierKnobs(outlier_unsupported="verify"), estimate=VERIFY)
     assert keep.kept.all()
     assert drop.rejected.tolist() == [39]
     assert drop.unsupported.all()
@@ -113,14 +120,14 @@ def test_removal_never_disconnects_the_graph():
     i = np.r_[np.arange(9), np.arange(10, 19), 3]
     j = np.r_[np.arange(1, 10), np.arange(11, 20), 15]
     graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
-    res = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
+    res = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"), estimate=VERIFY)
     assert res.kept.all() and res.n_restored == 1
 
 
 def test_iterating_stops_at_a_fixed_point():
     rng = np.random.default_rng(5)
     graph = plant(consecutive_closures(60, 5), np.array([70, 71, 140]), rng)
-    res = remove_outliers(graph, OutlierKnobs(outlier_iterate=True))
+    res = remove_outliers(graph, OutlierKnobs(outlier_iterate=True), estimate=VERIFY)
     assert 1 <= res.passes <= 10
     assert set(res.rejected.tolist()) >= {70, 71, 140}
     assert res.precision == 1.0
@@ -149,24 +156,25 @@ def test_detection_scores_against_labels():
 
 
 def test_knobs_are_declared_once_and_shared():
-    fields = {f.name for f in dataclasses.fields(OutlierKnobs)}
-    assert {f.name for f in dataclasses.fields(LinearConfig)} >= fields
-    assert {f.name for f in dataclasses.fields(LMConfig)} >= fields
-    assert issubclass(LinearConfig, OutlierKnobs) and issubclass(LMConfig, OutlierKnobs)
-    cfg = apply_overrides(best_preset(), {"outlier_removal": "true", "outlier_unsupported": "keep"})
+    fields = [f.name for f in dataclasses.fields(OutlierKnobs)]
+    for name in ("linear-best", "gtsam-lm"):
+        assert list(to_dict(get_method(name).config()))[: len(fields)] == fields
+    cfg = get_method("linear-best").config(
+        {"outlier_removal": "true", "outlier_unsupported": "keep"}
+    )
     assert cfg.outlier_removal and cfg.outlier_unsupported == "keep"
     with pytest.raises(InputError, match="outlier_unsupported"):
-        apply_overrides(LMConfig(), {"outlier_unsupported": "maybe"})
+        get_method("gtsam-lm").config({"outlier_unsupported": "maybe"})
     with pytest.raises(InputError, match="outlier_max_paths"):
-        apply_overrides(LMConfig(), {"outlier_max_paths": "0"})
+        get_method("gtsam-lm").config({"outlier_max_paths": "0"})
 
 
 def test_linear_solve_on_the_kept_edges():
     rng = np.random.default_rng(6)
     graph = plant(consecutive_closures(80, 6), np.array([100, 120, 200]), rng)
     plain = solve_linear(graph, best_preset())
-    config = dataclasses.replace(best_preset(), outlier_removal=True)
-    est = solve_linear(graph, config)
+    method = get_method("linear-best")
+    est = method.solve(graph, method.config({"outlier_removal": "true"}))
     assert est.diagnostics["rejected_edges"] == [100, 120, 200]
     assert est.diagnostics["precision"] == 1.0 and est.diagnostics["recall"] == 1.0
     assert "outlier_removal" in est.phases

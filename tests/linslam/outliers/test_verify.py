@@ -9,13 +9,17 @@ from scipy.stats import chi2 as chi2_distribution
 from linslam import se2
 from linslam.errors import InputError
 from linslam.graph import EdgeKind
-from linslam.linear.refine import assemble_normal
+from linslam.linear.gauss_newton import assemble_normal
 from linslam.linear.sparse_solve import factorize
 from linslam.linear.structure import block_pattern
+from linslam.methods import verification_estimator
 from linslam.outliers import OutlierKnobs, remove_outliers
 from linslam.outliers import verify as verify_module
 from linslam.outliers.verify import relative_covariances, verify_unsupported
 from tests.linslam.linear.builders import graph_from_truth, grid_with_loops, random_walk
+
+#: the estimator of the verified graph the registry passes to the removal
+VERIFY = verification_estimator()
 
 SIGMA = np.array([0.02, 0.02, 0.01])
 INFO = np.diag(1 / SIGMA**2)
@@ -64,7 +68,7 @@ def test_genuine_statistic_follows_chi2_with_three_degrees_of_freedom():
     stats = []
     for seed in range(200):
         graph = long_loop(seed)
-        res = remove_outliers(graph, OutlierKnobs())
+        res = remove_outliers(graph, OutlierKnobs(), estimate=VERIFY)
         assert np.isfinite(res.chi2[39]) and np.isfinite(res.chi2[40])
         stats.append(res.chi2[39])
     stats_arr = np.array(stats)
@@ -73,7 +77,7 @@ def test_genuine_statistic_follows_chi2_with_three_degrees_of_freedom():
 
 
 def test_noise_free_unsupported_closures_are_exact():
-    res = remove_outliers(long_loop(1, noise=False), OutlierKnobs())
+    res = remove_outliers(long_loop(1, noise=False), OutlierKnobs(), estimate=VERIFY)
     assert res.kept.all()
     assert np.nanmax(res.chi2) < 1e-12
 
@@ -90,9 +94,9 @@ def test_false_unsupported_closure_is_rejected_and_genuine_ones_kept():
             information=np.concatenate([graph.information, INFO[None]]),
             kind=np.r_[graph.kinds(), EdgeKind.OUTLIER].astype(np.int8),
         )
-        keep = remove_outliers(graph, OutlierKnobs(outlier_unsupported="keep"))
-        drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
-        res = remove_outliers(graph, OutlierKnobs(outlier_unsupported="verify"))
+        keep = remove_outliers(graph, OutlierKnobs(outlier_unsupported="keep"), estimate=VERIFY)
+        drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"), estimate=VERIFY)
+        res = remove_outliers(graph, OutlierKnobs(outlier_unsupported="verify"), estimate=VERIFY)
         assert keep.rejected.tolist() == []
         assert drop.rejected.tolist() == [39, 40, 41]
         assert res.rejected.tolist() == [41]
@@ -106,7 +110,7 @@ def test_verification_reports_the_verified_graph_and_its_threshold():
     graph = long_loop(2)
     kept = np.ones(graph.n_edges, dtype=bool)
     kept[[39, 40]] = False
-    check = verify_unsupported(graph, kept, np.array([39, 40]), 1e-3)
+    check = verify_unsupported(graph, kept, np.array([39, 40]), 1e-3, VERIFY)
     assert check.threshold == pytest.approx(chi2_distribution.ppf(0.999, 3))
     assert check.accepted.tolist() == (check.chi2 <= check.threshold).tolist()
     # the chain alone fits its odometry exactly: cost ~ 0 after the Gauss-Newton step
@@ -128,6 +132,6 @@ def test_verification_refuses_a_disconnected_graph_by_name():
     j = np.r_[np.arange(1, 25), np.arange(26, 50), 20]  # (2, 20): unsupported, so tested
     graph = graph_from_truth(truth, i, j, INFO, noise_rng=rng)
     with pytest.raises(SolverInputError, match="outlier removal.*verify.*disconnected"):
-        remove_outliers(graph, OutlierKnobs())
-    drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"))
+        remove_outliers(graph, OutlierKnobs(), estimate=VERIFY)
+    drop = remove_outliers(graph, OutlierKnobs(outlier_unsupported="drop"), estimate=VERIFY)
     assert drop.rejected.tolist() == [48]

@@ -7,7 +7,7 @@ import pytest
 
 from linslam import se2
 from linslam.cost import graph_cost
-from linslam.linear.refine import (
+from linslam.linear.gauss_newton import (
     gauss_newton_delta,
     gauss_newton_step,
     refine_positions_linear,
@@ -168,7 +168,7 @@ def test_gauss_newton_step_is_halved_until_the_cost_drops():
 
 
 def test_the_written_out_normal_blocks_equal_the_batched_products():
-    from linslam.linear.refine import (
+    from linslam.linear.gauss_newton import (
         difference_normal_upper,
         edge_normal_blocks,
         edge_normal_upper,

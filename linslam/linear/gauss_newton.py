@@ -11,8 +11,7 @@ wrap(theta_j - theta_i - theta_z) fixed, the translation part of e = Log(z^-1 T_
 V(e_r)^-1 times the translation residual in the measured frame (`se2.log_translation_inverse`),
 linear in p, and completing the square over it gives the shift I_tt^-1 I_tr e_r (zero for
 block-diagonal information). The anchor's position is fixed. (Without V^-1, the first-order
-form this module used before, the solve after a Gauss-Newton step could raise the objective:
-on manhattan.g2o from f/f* 1.027 to 1.10, where the exact solve gives 1.0000.)
+form this module used before, the solve after a Gauss-Newton step could raise the objective.)
 
 "gauss-newton": then Gauss-Newton steps of the full SE(2) problem, e = Log(z^-1 T_i^-1 T_j)
 with right perturbations T <- T Exp(xi): de/dxi_j = Jr^-1(e), de/dxi_i = -Jr^-1(e) Ad(T_ij^-1)

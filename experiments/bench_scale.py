@@ -1,11 +1,11 @@
 """Scaling record: time and peak memory against poses, each run in a fresh child process.
 
-`python -m experiments.bench_scale` regenerates experiments/results/bench_scale.json's plan
+`python -m experiments.bench_scale` regenerates experiments/evidence/bench_scale.json's plan
 with its defaults: Manhattan-like graphs of `SIZES` poses (seed 0, the generator's defaults:
 the world grows with n and loop closures are capped near M3500's density) for linear-best and
 linear-paper, and the EKF at `EKF_SIZES`, one load and solve per child process
 (`experiments.measure.fresh_solve`) with BLAS pinned to one thread. Other plans are a call of
-`scale(...)` (other sizes, methods, BLAS threads; see experiments/results/README.md). Each row
+`scale(...)` (other sizes, methods, BLAS threads; see experiments/evidence/README.md). Each row
 records the generation time, the solve's wall time and phases, and the child's peak RSS (the
 process's `ru_maxrss` before and after the solve); a child that fails (out of memory, the EKF
 refusing a state too large) is a row with its error. The log-log slope of time against poses
@@ -30,7 +30,7 @@ EKF_SIZES = (250, 500, 1_000, 2_000, 3_000, 4_000)
 METHODS = ("linear-best", "linear-paper")
 TIMEOUT_S = 1800.0
 """Seconds a child may run before it is killed (a "timeout" row)."""
-OUT = Path(__file__).resolve().parent / "results" / "bench_scale.json"
+OUT = Path(__file__).resolve().parent / "evidence" / "bench_scale.json"
 
 
 def method_label(method: str, blas_threads: int) -> str:

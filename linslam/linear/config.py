@@ -9,7 +9,7 @@ config (`linslam.config.to_dict`) lists the flat keys in their historical order.
 
 `paper_preset()` is the paper's method as written; `best_preset()` the combination a grid over
 generated and real graphs found most accurate near a time budget. The measurements behind it
-are recorded in experiments/results/linear_best_evidence.md, not here.
+are recorded in experiments/evidence/linear_best_evidence.md, not here.
 """
 
 from __future__ import annotations
@@ -352,7 +352,7 @@ def paper_preset() -> LinearConfig:
 def best_preset() -> LinearConfig:
     """The most accurate combination of knobs near a time budget (beyond the paper): L = 300,
     division-free equations, propagated variances, the heading solve, the position solve and
-    one Gauss-Newton rotation step. Its evidence: experiments/results/linear_best_evidence.md."""
+    one Gauss-Newton rotation step. Its evidence: experiments/evidence/linear_best_evidence.md."""
     return LinearConfig(
         axis_length=300.0,
         equation_form="division_free",

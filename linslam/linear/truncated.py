@@ -27,7 +27,7 @@ fixed, not a tolerance, so the result is a deterministic function of the input.
 
 Block-preconditioned CG fixes the local error and leaves the long-wavelength one, which costs
 little in f and much in ATE, so it is a knob, not the preset; the measurements are in
-experiments/results/linear_best_evidence.md.
+experiments/evidence/linear_best_evidence.md.
 """
 
 from __future__ import annotations

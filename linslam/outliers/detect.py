@@ -29,7 +29,7 @@ closure lies on no short cycle, and neither do the genuine closures without a cy
 apart. Group outliers (a + k, b + k) with one shared false transform support each other through
 the 3-edge paths a+k -> a+k+1 -> b+k+1 -> b+k, so path composition accepts them: a limit of the
 method, not of its knobs. The measurements behind the defaults are in
-experiments/results/linear_best_evidence.md.
+experiments/evidence/linear_best_evidence.md.
 """
 
 from __future__ import annotations

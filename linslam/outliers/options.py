@@ -3,7 +3,7 @@
 `linslam.methods` holds, per method, whether it accepts removal; those methods' configs carry
 these fields beside the back-end's (`--set outlier_removal=true` means the same on `linear-*`,
 `gtsam-lm` and its robust variants, and `gtsam-gnc`). The evidence behind the defaults is in
-experiments/results/linear_best_evidence.md.
+experiments/evidence/linear_best_evidence.md.
 """
 
 from __future__ import annotations

@@ -41,13 +41,13 @@ ANISOTROPY = 100.0
 HOW_CHOSEN = (
     "**How linear-best was chosen.** First by a sweep over generated graphs only (113 "
     "combinations on 36 Manhattan-like and Intel-like graphs; record "
-    "`experiments/results/sweep_linear.csv.gz`, read with pandas as its README shows): the "
+    "`experiments/evidence/sweep_linear.csv.gz`, read with pandas as its README shows): the "
     "geometric mean of ATE / ATE(LM optimum), both against the truth, then the smallest worst "
     "case within 1 % of the best. That gave L = 30 with the paper's scalar variance and could "
     "not see its failure on manhattan.g2o: the generated graphs share one information matrix "
     "per edge kind, and the truth hides a 0.1-1 m gap that the best-known optimum shows. It "
-    "was re-chosen (issue 11, `best_preset()`'s docstring, "
-    "`experiments/results/choose_linear_best.json`) by f/f* against the best-known optimum on "
+    "was re-chosen (issue 11; the evidence: `experiments/evidence/linear_best_evidence.md`, "
+    "`experiments/evidence/choose_linear_best.json`) by f/f* against the best-known optimum on "
     "generated and real graphs within a time budget: L = 300 with the propagated variance, "
     "one Gauss-Newton step and a final exact position solve at its rotations. "
     "The `presets` part below scores the old and new presets against both yardsticks.")

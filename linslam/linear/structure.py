@@ -336,7 +336,7 @@ class BlockPattern:
     def kept(self) -> tuple[IntArray, IntArray]:
         """(the node-major positions of the unknowns not held, their reduced positions)."""
         full_at = np.flatnonzero(self.index >= 0)  # int64: NumPy converts other index types
-        return full_at, self.index[full_at]  # on every use (int32 takes 3x as long)
+        return full_at, self.index[full_at]  # on every use
 
     def expand(self, reduced: NDArray) -> NDArray:
         """The full node-major vector of a reduced one, zeros at the fixed node."""
@@ -466,7 +466,7 @@ def block_pattern(
     # entry (row, col) of the 2k x 2k block, row = k end_r + a, col = k end_c + b, sits at
     # base[end_r, end_c] + b stride[end_c] + a: `starts` holds the first two terms for every
     # (end_r, end_c, b), so each entry is one gather of its 4 k columns (two gathers of the
-    # (m, 2, 2) arrays took 3x as long); the upper triangle, then the mirrors
+    # (m, 2, 2) arrays were slower); the upper triangle, then the mirrors
     starts = (base[:, :, :, None] + stride[:, None, :, None] * a).reshape(m, 4 * k)
     up_r, up_c, off = triangle(k)
     rows = np.concatenate([up_r, up_c[off]])

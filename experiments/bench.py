@@ -16,19 +16,30 @@ generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
   by the final position solve or alone, with a second step, or with the step by
   preconditioned conjugate gradients (`--variants`, the time-budget neighbours).
 
-Every contender runs once as a warm-up (its time is `cold_s`: CHOLMOD's symbolic analysis and
-the graph's ordering are cached after it), then `repeats` times interleaved round-robin with
-the others; the figures are medians, and each ratio is the median of its per-round ratios (the
-two sides timed back to back in the same round, so that a slow spell of the shared machine
-weighs on both; the ratio of the two medians can be read off the `total_s` keys). BLAS is
-pinned to one thread (threadpoolctl) while timing,
+The headline, per contender and graph, is the first call a user gets: `first_s` (wall time;
+`first_setup_s`, `first_solve_s` its phases), the first call on the graph in a fresh process
+per contender and graph (`experiments.measure.fresh_solve`, every cache empty) after the same
+warm-up on a small generated graph of another structure (`experiments.measure.warmup_graph`:
+intel-like for the manhattan-like graphs, manhattan-like for intel), BLAS pinned to one thread
+there too; `--fresh-rounds` such processes per contender, run round-robin over the contenders,
+`first_s` their median. The headline ratios `GRAPH.ratio.A_over_B` are medians of the per-round
+ratios of these first calls, and `--compare` gates on them (and f/f*).
+
+Beside it, in this process, the repeat median: every contender runs once (`cold_s`: its first
+call in this process, after the other contenders' and with the graph loaded; CHOLMOD's symbolic
+analysis and the graph's ordering are cached after it), then `repeats` times interleaved
+round-robin with the others; `total_s`, `setup_s`, `solve_s` are medians, and the
+`GRAPH.ratio_repeat.A_over_B` ratios the median of their per-round ratios (the two sides timed
+back to back in the same round, so that a slow spell of the shared machine weighs on both).
+BLAS is pinned to one thread (threadpoolctl; `meta.blas_threads`) while timing,
 and the garbage collector is run before and held off during each timed call, as `timeit` does.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
 (`linslam.optimum.best_known_optimum`, LM from several starts; `meta.optimum` names the
 start that reached it), ATE against that optimum and, on generated graphs, against the truth.
-Peak RSS is measured per contender in a fresh child process (`experiments.measure.fresh_solve`),
-its high-water mark reset after the imports and the graph load where Linux allows it
-(`solve_rss_mb`: the solve's own rise; `--no-rss` skips it). Graphs are loaded by
+Peak RSS is read in the same fresh processes, over the first call: its high-water mark reset
+just before it where Linux allows it (`solve_rss_mb`: the first call's rise above the RSS just
+before it, at least the reading's resolution; `peak_rss_mb`; medians over the rounds;
+`--no-rss` leaves both out). Graphs are loaded by
 `experiments.measure.load_graph`, the environment in `meta` is
 `experiments.environment.bench_metadata`'s. The contract (key names, units, directions,
 `--compare`) is `experiments.bench_contract`'s; `--compare` exits 1 when a ratio regressed by
@@ -42,6 +53,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import statistics
 import sys
 import time
@@ -61,7 +73,15 @@ from experiments.bench_contract import (
     metric_key,
 )
 from experiments.environment import bench_metadata
-from experiments.measure import SolveRequest, fresh_solve, load_graph, timed
+from experiments.measure import (
+    MEMORY_RESOLUTION_MB,
+    WARMUP_POSES,
+    SolveRequest,
+    fresh_solve,
+    load_graph,
+    timed,
+)
+from linslam.config import to_dict
 from linslam.cost import graph_cost
 from linslam.errors import SolverError
 from linslam.graph import PoseGraph
@@ -168,18 +188,59 @@ def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
     return statistics.median(a / b for a, b in zip(numerator, denominator, strict=True))
 
 
-def peak_rss_mb(graph_name: str, data: Path, c: Contender) -> tuple[float, float]:
-    """(peak RSS of a fresh process that loads the graph and runs the contender once, during
-    the solve where the peak can be reset, and the same process's RSS before the solve), in
-    MB; a `SolverError` naming the contender when the child failed."""
-    figures = fresh_solve(SolveRequest(graph_name, c.method, c.overrides, str(data)))
-    if figures["status"] != "ok":
-        raise SolverError(f"{c.label} on {graph_name}, fresh process: {figures['error']}")
-    return figures["peak_mb"], figures["before_mb"]
+def first_calls(graph_name: str, data: Path, contenders: list[Contender],
+                rounds: int) -> dict[str, list[dict[str, Any]]]:
+    """Per contender, `rounds` fresh processes' figures (`fresh_solve` with the warm-up), run
+    round-robin over the contenders; a `SolverError` naming the contender when one failed."""
+    out: dict[str, list[dict[str, Any]]] = {c.label: [] for c in contenders}
+    for _ in range(rounds):
+        for c in contenders:
+            figures = fresh_solve(SolveRequest(graph_name, c.method, c.overrides, str(data),
+                                               warmup=True))
+            if figures["status"] != "ok":
+                raise SolverError(f"{c.label} on {graph_name}, fresh process: "
+                                  f"{figures['error']}")
+            out[c.label].append(figures)
+    return out
+
+
+def first_call_metrics(key: str, fresh: list[dict[str, Any]], rss: bool) -> dict[str, Metric]:
+    """A contender's first-call figures (medians over its fresh processes) under `key`."""
+    def median(field: str) -> float:
+        return statistics.median(float(f[field]) for f in fresh)
+
+    out = {f"{key}.first_s": Metric(median("total_s"), "s", "lower"),
+           f"{key}.first_setup_s": Metric(median("setup_s"), "s", "lower"),
+           f"{key}.first_solve_s": Metric(median("solve_s"), "s", "lower")}
+    if rss:
+        rise = statistics.median(max(float(f["peak_mb"]) - float(f["before_mb"]),
+                                     MEMORY_RESOLUTION_MB) for f in fresh)
+        out[f"{key}.peak_rss_mb"] = Metric(median("peak_mb"), "MB", "lower")
+        out[f"{key}.solve_rss_mb"] = Metric(rise, "MB", "lower")
+    return out
+
+
+RATIO_PAIRS = (
+    *((slow, fast, "higher") for fast in ("linear-best", "linear-paper")
+      for slow in ("gtsam-lm", "lago", "fastsync")),
+    ("linear-best", "linear-paper", "lower"),
+)
+"""(numerator, denominator, better) of the ratios, where both contenders ran."""
+
+
+def ratio_metrics(graph: str, namespace: str, rounds: dict[str, list[float]]) -> dict[str, Metric]:
+    """`GRAPH.NAMESPACE.A_over_B` for `RATIO_PAIRS` present in `rounds` (paired medians)."""
+    out = {}
+    for a, b, better in RATIO_PAIRS:
+        if a in rounds and b in rounds:
+            out[metric_key(graph, namespace, f"{a}_over_{b}")] = Metric(
+                paired_ratio(rounds[a], rounds[b]), "ratio", better)  # type: ignore[arg-type]
+    return out
 
 
 def bench_graph(
-    name: str, data: Path, contenders: list[Contender], repeats: int, rss: bool
+    name: str, data: Path, contenders: list[Contender], repeats: int, rss: bool,
+    fresh_rounds: int = 1,
 ) -> tuple[dict[str, Metric], str]:
     graph = load_graph(name, data)
     g = metric_key(name)
@@ -189,6 +250,7 @@ def bench_graph(
     }
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
+    fresh = first_calls(name, data, contenders, fresh_rounds)
     runs, ref, ref_rounds = time_contenders(graph, contenders, repeats,
                                             physical_reference(graph))
     for k, v in ref.items():
@@ -198,6 +260,7 @@ def bench_graph(
         k = metric_key(name, c.label)
         est = r["estimate"]
         f = graph_cost(graph, est.poses)
+        out.update(first_call_metrics(k, fresh[c.label], rss))
         out[f"{k}.total_s"] = Metric(statistics.median(r["total"]), "s", "lower")
         out[f"{k}.setup_s"] = Metric(statistics.median(r["setup"]), "s", "lower")
         out[f"{k}.solve_s"] = Metric(statistics.median(r["solve"]), "s", "lower")
@@ -209,23 +272,14 @@ def bench_graph(
         if graph.truth is not None:
             out[f"{k}.ate_truth_m"] = Metric(trajectory_error(est.poses, graph.truth).ate_rmse,
                                              "m", "lower")
-        if rss:
-            peak, before = peak_rss_mb(name, data, c)
-            out[f"{k}.peak_rss_mb"] = Metric(peak, "MB", "lower")
-            out[f"{k}.solve_rss_mb"] = Metric(max(peak - before, 0.0), "MB", "lower")
-    rounds = {c.label: runs[c.label]["total"] for c in contenders}
-    labels = set(rounds)
-    for fast in ("linear-best", "linear-paper"):
-        for slow in ("gtsam-lm", "lago", "fastsync"):
-            if {fast, slow} <= labels:
-                out[metric_key(name, "ratio", f"{slow}_over_{fast}")] = Metric(
-                    paired_ratio(rounds[slow], rounds[fast]), "ratio", "higher")
-    if "linear-paper" in labels and "linear-best" in labels:
-        out[metric_key(name, "ratio", "linear-best_over_linear-paper")] = Metric(
-            paired_ratio(rounds["linear-best"], rounds["linear-paper"]), "ratio", "lower")
-    if "linear-paper" in labels and ref_rounds:
-        out[metric_key(name, "ratio", "linear-paper_over_reference")] = Metric(
-            paired_ratio(rounds["linear-paper"], ref_rounds), "ratio", "lower")
+    out.update(ratio_metrics(name, "ratio",
+                             {label: [float(f["total_s"]) for f in figures]
+                              for label, figures in fresh.items()}))
+    repeat_rounds = {c.label: runs[c.label]["total"] for c in contenders}
+    out.update(ratio_metrics(name, "ratio_repeat", repeat_rounds))
+    if "linear-paper" in repeat_rounds and ref_rounds:
+        out[metric_key(name, "ratio_repeat", "linear-paper_over_reference")] = Metric(
+            paired_ratio(repeat_rounds["linear-paper"], ref_rounds), "ratio", "lower")
     return out, source
 
 
@@ -261,16 +315,22 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with threadpool_limits(1):
         meta = bench_metadata({
             "repeats": args.repeats, "warmup": 1, "statistic": "median", "blas_pinned": 1,
+            "blas_threads": 1, "headline": "first_s", "fresh_rounds": args.fresh_rounds,
+            "first_call": "the first call on the graph in a fresh process per contender and "
+                          f"graph, after a warm-up solve of a generated {WARMUP_POSES}-pose "
+                          "graph of another structure (intel-like for manhattan-like graphs, "
+                          "manhattan-like for intel-like)",
             "contenders": [dataclasses.asdict(c) for c in contenders],
-            "linear_best_config": dataclasses.asdict(get_method("linear-best").config()),
+            "linear_best_config": to_dict(get_method("linear-best").config()),
             "cholmod_mode": "simplicial", "graphs": list(args.graphs),
         })
         for name in args.graphs:
             figures, sources[name] = bench_graph(name, data, contenders, args.repeats,
-                                                 not args.no_rss)
+                                                 not args.no_rss, args.fresh_rounds)
             metrics.update(figures)
             print(f"{name}: done", file=sys.stderr, flush=True)
     meta["optimum"] = sources
+    meta["load_average_after"] = list(os.getloadavg())
     return {"meta": meta, "metrics": {k: m.as_json() for k, m in metrics.items()}}
 
 
@@ -284,7 +344,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scipy", action="store_true", help="also linear-best with SciPy")
     parser.add_argument("--variants", action="store_true",
                         help="also linear-best's time-budget neighbours (module docstring)")
-    parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS child runs")
+    parser.add_argument("--fresh-rounds", type=int, default=3,
+                        help="fresh processes per contender and graph for the first call")
+    parser.add_argument("--no-rss", action="store_true", help="leave out the memory figures")
     parser.add_argument("--out", help="write the result JSON here")
     parser.add_argument("--compare", metavar="BASELINE", help="exit 1 when a ratio regressed")
     parser.add_argument("--current", metavar="RESULT",

@@ -2,14 +2,18 @@
 
 A benchmark result is a JSON object `{"meta": {...}, "metrics": {KEY: {"value", "unit",
 "better"}}}`. Keys are stable dotted names, `GRAPH.CONTENDER.FIGURE` (`city10000.linear_best.
-total_s`, `city10000.linear_best.f_ratio`) or `GRAPH.ratio.NAME` for ratios of contenders run
-in the same process (`city10000.ratio.gtsam_lm_over_linear_best`). `unit` is "s", "MB", "m",
-"ratio" or "count"; `better` is "lower", "higher" or "none".
+first_s`, the headline: the first call in a fresh process after a warm-up on another graph;
+`city10000.linear_best.total_s`, the repeat median in one process; `city10000.linear_best.
+f_ratio`), `GRAPH.ratio.NAME` for the ratios of the first calls
+(`city10000.ratio.gtsam_lm_over_linear_best`) or `GRAPH.ratio_repeat.NAME` for the ratios of
+the repeat medians of contenders run in the same process. `unit` is "s", "MB", "m", "ratio" or
+"count"; `better` is "lower", "higher" or "none".
 
-`compare(current, baseline, tolerance)` lists the figures of unit "ratio" (speed ratios and
-f/f*: both machine-independent) that are worse than the baseline's by more than `tolerance`
-(relative, in the figure's `better` direction). Times in seconds are not compared by default:
-they depend on the machine and its load. A result's `meta` (where it ran) is
+`compare(current, baseline, tolerance)` lists the gated figures (`gated`: unit "ratio", the
+first-call ratios and f/f*, both machine-independent; not the `ratio_repeat` ones, which
+measure caches a user solving a graph once never has) that are worse than the baseline's by
+more than `tolerance` (relative, in the figure's `better` direction). Times in seconds are not
+compared by default: they depend on the machine and its load. A result's `meta` (where it ran) is
 `experiments.environment.bench_metadata`'s.
 """
 
@@ -78,17 +82,28 @@ def load_metrics(path: str | Path) -> dict[str, Metric]:
     return out
 
 
+REPEAT_RATIOS = "ratio_repeat"
+"""The key part of the repeat-median ratios (reported, not gated)."""
+
+
+def gated(key: str) -> bool:
+    """Whether `compare` gates on the figure `key` (every figure but the repeat ratios)."""
+    return REPEAT_RATIOS not in key.split(".")
+
+
 def compare(
     current: dict[str, Metric],
     baseline: dict[str, Metric],
     tolerance: float = TOLERANCE,
     units: tuple[Unit, ...] = ("ratio",),
 ) -> list[Regression]:
-    """Figures (of the given units, present in both) that regressed by more than `tolerance`."""
+    """Gated figures (of the given units, present in both) that regressed by more than
+    `tolerance`."""
     out = []
     for key in sorted(set(current) & set(baseline)):
         cur, base = current[key], baseline[key]
-        if cur.unit not in units or cur.better == "none" or base.value == 0:
+        if (not gated(key) or cur.unit not in units or cur.better == "none"
+                or base.value == 0):
             continue
         if cur.better == "lower":
             change = (cur.value - base.value) / abs(base.value)

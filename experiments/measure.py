@@ -14,18 +14,32 @@ process, and the memory readers behind both.
 - `measure_memory(fn)`: the one memory reader: the RSS before `fn` and its peak during it.
   Where Linux lets the high-water mark be reset (`/proc/self/clear_refs`), the peak is `fn`'s
   own; elsewhere (or with `reset=False`) both are the process's `ru_maxrss` so far.
+- `timing_protocol(solve, graph, warmup)`: "measure what a user gets", the protocol of timed
+  trials and of the benchmark's fresh processes. In order: one solve of `warmup`, a small
+  generated graph of another structure than the trial's (`warmup_graph`: intel-like for a
+  manhattan-like graph and the other way round, never the trial's edge list, so no per-graph
+  cache is warm but imports, JIT-like first-use costs and the method's code paths are); then
+  the first call on the trial's graph (the headline `first`, setup and solve apart, its peak
+  memory above the RSS just before it: `solve_rss_mb`); then `repeats` further calls
+  (`median`, every value kept). The 1-minute load average is read before the warm-up and after
+  the last repeat. A rise below the memory reading's resolution is reported as the resolution
+  (`solve_rss_floor` says so), never as 0.
 
 The environment a measurement ran in is `experiments.environment`'s.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import gc
 import multiprocessing
 import os
 import re
 import resource
+import statistics
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -33,6 +47,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from linslam.errors import InputError
+from linslam.estimate import Estimate
 from linslam.graph import PoseGraph
 
 T = TypeVar("T")
@@ -165,6 +180,203 @@ def timed(fn: Callable[[], T]) -> tuple[float, T]:
     return elapsed, result
 
 
+# -- the timing protocol ------------------------------------------------------------------
+
+TIMING_REPEATS = 5
+"""Repeats after the first call in a timed trial (the protocol asks for at least 5)."""
+
+WARMUP_POSES = 200
+"""Poses of the generated warm-up graph: small, so the warm-up costs little."""
+
+MEMORY_RESOLUTION_MB = os.sysconf("SC_PAGE_SIZE") / 2**20 if hasattr(os, "sysconf") else 1 / 256
+"""The smallest RSS rise a reading can show (one page); a smaller rise is reported as this."""
+
+
+def warmup_kind(structure: str) -> str:
+    """The generator kind of the warm-up for a graph described by `structure` (its generator
+    kind, data set name or file): intel-like for anything not intel-like (manhattan, city10000,
+    other files), manhattan-like for an intel-like graph."""
+    return "manhattan" if "intel" in structure.lower() else "intel"
+
+
+def same_edges(a: PoseGraph, b: PoseGraph) -> bool:
+    """Whether two graphs have the same edge list (the key of the linear back-end's per-graph
+    ordering and pattern caches)."""
+    import numpy as np
+
+    return (a.n_poses == b.n_poses and a.n_edges == b.n_edges
+            and bool(np.array_equal(a.i, b.i)) and bool(np.array_equal(a.j, b.j)))
+
+
+def warmup_graph(structure: str, trial_graph: PoseGraph | None = None,
+                 poses: int = WARMUP_POSES) -> tuple[str, PoseGraph]:
+    """(label, graph) of the warm-up for a trial graph described by `structure`: a generated
+    graph of `poses` poses of the other kind (`warmup_kind`), seed 0, or the next seed should
+    it share `trial_graph`'s edge list."""
+    kind = warmup_kind(structure)
+    for seed in range(3):
+        graph = generated_graph(kind, seed, n=poses)
+        if trial_graph is None or not same_edges(graph, trial_graph):
+            return f"{kind}-{poses}" + (f" seed {seed}" if seed else ""), graph
+    raise InputError(f"no warm-up graph of kind {kind!r} differs from the trial's")
+
+
+@dataclass(frozen=True)
+class CallTime:
+    """The time of one call of a back-end."""
+
+    wall_s: float
+    """Wall time of the whole call (the caller's clock)."""
+    setup_s: float
+    """The back-end's own setup (`Estimate.setup_s`)."""
+    solve_s: float
+    """The back-end's own solve (`Estimate.solve_s`)."""
+
+    @property
+    def total_s(self) -> float:
+        """setup_s + solve_s, as `Estimate.total_s` and `linslam solve --json`."""
+        return self.setup_s + self.solve_s
+
+
+def call_time(wall_s: float, est: Estimate) -> CallTime:
+    return CallTime(wall_s, float(est.setup_s), float(est.solve_s))
+
+
+def median_time(times: list[CallTime]) -> CallTime:
+    """Each figure's median over `times` (taken apart: the medians need not add up)."""
+    return CallTime(statistics.median(t.wall_s for t in times),
+                    statistics.median(t.setup_s for t in times),
+                    statistics.median(t.solve_s for t in times))
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """What `timing_protocol` measured."""
+
+    estimate: Estimate
+    """The first call's estimate (the one a user gets)."""
+    first: CallTime
+    """The first call on the graph, after the warm-up."""
+    repeats: tuple[CallTime, ...]
+    """The calls after it, in order."""
+    warmup: str
+    """The warm-up graph's label, with " (failed: ...)" when the method refused it."""
+    load_before: float | None
+    """1-minute load average before the warm-up (None where the system has none)."""
+    load_after: float | None
+    """1-minute load average after the last call."""
+    rss_before_mb: float
+    """RSS just before the first call, MB."""
+    rss_peak_mb: float
+    """Peak RSS during the first call, MB."""
+    solve_rss_floor: bool
+    """True when the rise was below the reading's resolution (`solve_rss_mb` is then that)."""
+    memory_reading: str
+    """How the peak was read: "hwm-reset" (VmHWM after /proc/self/clear_refs), "sampled"
+    (VmRSS every millisecond) or "maxrss" (the process's peak so far)."""
+
+    @property
+    def median(self) -> CallTime | None:
+        """The repeats' medians (None without repeats)."""
+        return median_time(list(self.repeats)) if self.repeats else None
+
+    @property
+    def solve_rss_mb(self) -> float:
+        """The first call's peak RSS above the level just before it (at least the reading's
+        resolution)."""
+        return max(self.rss_peak_mb - self.rss_before_mb, MEMORY_RESOLUTION_MB)
+
+
+def load_average() -> float | None:
+    """The 1-minute load average, None where the system has none."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
+def release_free_memory() -> None:
+    """Collect garbage and hand freed heap pages back to the system (glibc `malloc_trim`), so
+    that memory a solve reuses from an earlier call counts as a rise above the level before it."""
+    gc.collect()
+    libc = ctypes.util.find_library("c")
+    if libc and sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(libc).malloc_trim(0)
+        except (OSError, AttributeError):
+            pass
+
+
+class _RssSampler:
+    """The largest VmRSS seen, read every millisecond in a thread (where the peak mark cannot
+    be reset)."""
+
+    def __init__(self) -> None:
+        self.peak = proc_status_mb("VmRSS") or 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.001):
+            self.peak = max(self.peak, proc_status_mb("VmRSS") or 0.0)
+
+    def __enter__(self) -> _RssSampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, proc_status_mb("VmRSS") or 0.0)
+
+
+def measured_first_call(fn: Callable[[], T]) -> tuple[float, T, float, float, str]:
+    """(wall seconds, result, RSS before, peak RSS during, how the peak was read) of one call:
+    freed memory released first, the peak mark reset where Linux allows it, else VmRSS sampled,
+    else the process's `ru_maxrss`."""
+    release_free_memory()
+    if reset_peak_rss():
+        before = proc_status_mb("VmRSS")
+        elapsed, result = timed(fn)
+        peak = proc_status_mb("VmHWM")
+        if before is not None and peak is not None:
+            return elapsed, result, before, peak, "hwm-reset"
+    if proc_status_mb("VmRSS") is not None:
+        with _RssSampler() as sampler:
+            before = sampler.peak
+            elapsed, result = timed(fn)
+        return elapsed, result, before, sampler.peak, "sampled"
+    before = peak_rss_mb()
+    elapsed, result = timed(fn)
+    return elapsed, result, before, peak_rss_mb(), "maxrss"
+
+
+def timing_protocol(solve: Callable[[PoseGraph], Estimate], graph: PoseGraph,
+                    warmup: tuple[str, PoseGraph] | None, repeats: int = TIMING_REPEATS,
+                    ) -> ProtocolResult:
+    """The protocol (module docstring): `solve` on the warm-up graph, then the first call on
+    `graph` (time and memory), then `repeats` timed calls on it. A warm-up the method refuses
+    (a `LinslamError`: another graph kind may lack what it needs) is recorded, not raised."""
+    from linslam.errors import LinslamError
+
+    load_before = load_average()
+    label = "none"
+    if warmup is not None:
+        label, warm = warmup
+        try:
+            solve(warm)
+        except LinslamError as err:
+            label += f" (failed: {type(err).__name__})"
+    wall, est, before, peak, reading = measured_first_call(lambda: solve(graph))
+    later = []
+    for _ in range(repeats):
+        elapsed, again = timed(lambda: solve(graph))
+        later.append(call_time(elapsed, again))
+    return ProtocolResult(est, call_time(wall, est), tuple(later), label, load_before,
+                          load_average(), before, peak, peak - before < MEMORY_RESOLUTION_MB,
+                          reading)
+
+
 # -- fresh processes ----------------------------------------------------------------------
 
 
@@ -183,11 +395,15 @@ class SolveRequest:
     blas_threads: int = 1
     """BLAS/OpenMP threads of the solve (threadpoolctl)."""
     reset_peak: bool = True
-    """Reset the peak-RSS mark before the solve where possible (see `measure_memory`)."""
+    """Reset the peak-RSS mark before the solve where possible (`measured_first_call`)."""
+    warmup: bool = False
+    """Solve `warmup_graph`'s graph with the same method first (`timing_protocol`)."""
 
 
 def solve_once(request: SolveRequest) -> dict[str, Any]:
-    """`request` in this process: the figures `fresh_solve` returns (status "ok")."""
+    """`request` in this process: the figures `fresh_solve` returns (status "ok"). With
+    `request.warmup`, the method first solves `warmup_graph`'s graph (`timing_protocol`), and
+    `warmup` names it."""
     from threadpoolctl import threadpool_limits
 
     from linslam.cost import graph_cost
@@ -199,18 +415,26 @@ def solve_once(request: SolveRequest) -> dict[str, Any]:
     load_s = time.perf_counter() - t
     method = get_method(request.method)
     config = method.config(dict(request.overrides))
+    warmup = warmup_graph(request.graph, graph) if request.warmup else None
 
-    def solve() -> tuple[float, Any]:
-        t = time.perf_counter()
-        est = method.solve(graph, config)
-        return time.perf_counter() - t, est
+    def solve(g: PoseGraph) -> Estimate:
+        return method.solve(g, config)
 
     with threadpool_limits(request.blas_threads):
-        (total, est), before, peak = measure_memory(solve, reset=request.reset_peak)
+        if request.reset_peak:
+            result = timing_protocol(solve, graph, warmup, repeats=0)
+            total, before, peak = result.first.wall_s, result.rss_before_mb, result.rss_peak_mb
+            est = result.estimate
+        else:
+            if warmup is not None:
+                solve(warmup[1])
+            (total, est), before, peak = measure_memory(lambda: timed(lambda: solve(graph)),
+                                                        reset=False)
     return {
         "status": "ok", "poses": graph.n_poses, "edges": graph.n_edges, "load_s": load_s,
         "total_s": total, "setup_s": est.setup_s, "solve_s": est.solve_s,
         "phases": dict(est.phases or {}), "before_mb": before, "peak_mb": peak,
+        "warmup": warmup[0] if warmup is not None else None,
         "cost": graph_cost(graph, est.poses),
         "ate_truth_m": (trajectory_error(est.poses, graph.truth).ate_rmse
                         if graph.truth is not None else None),

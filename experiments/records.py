@@ -107,30 +107,41 @@ def grid_section(grid: Grid, source: str) -> str:
 
 # -- the benchmark ---------------------------------------------------------------------------
 
-FIGURES = (("total_s", "total s"), ("cold_s", "cold s"), ("f_ratio", "f/f*"),
-           ("ate_opt_m", "ATE vs optimum m"), ("peak_rss_mb", "peak RSS MB"),
-           ("solve_rss_mb", "solve RSS MB"))
+FIGURES = (("first_s", "first call s"), ("total_s", "repeat median s"), ("cold_s", "cold s"),
+           ("f_ratio", "f/f*"), ("ate_opt_m", "ATE vs optimum m"),
+           ("peak_rss_mb", "peak RSS MB"), ("solve_rss_mb", "solve RSS MB"))
+"""The bench's figures per contender (`experiments.bench`: first_s, the headline, is the first
+call in a fresh process after a warm-up on another graph; total_s the repeat median)."""
 
 
 def bench_section(result: dict[str, Any], source: str) -> str:
     """Per graph and contender: time, f/f*, ATE, memory; then the paired ratios."""
     metrics = {k: m["value"] for k, m in result["metrics"].items()}
     graphs = list(dict.fromkeys(k.split(".", 1)[0] for k in metrics))
-    rows, ratios = [], []
+    rows: list[Sequence[Cell]] = []
+    ratios: list[Sequence[Cell]] = []
+    repeat_ratios: list[Sequence[Cell]] = []
     for g in graphs:
         contenders = dict.fromkeys(k.split(".")[1] for k in metrics
                                    if k.startswith(g + ".") and k.endswith(".total_s")
                                    and k.count(".") == 2 and ".reference." not in k)
         for c in contenders:
             figures = [metrics.get(f"{g}.{c}.{f}") for f, _ in FIGURES]
-            figures[2] = ratio(figures[2])
+            figures[3] = ratio(figures[3])
             rows.append((g, c, *figures))
         ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
                    if k.startswith(g + ".ratio.")]
-    return (f"### The benchmark ({source})\n\n"
+        repeat_ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
+                          if k.startswith(g + ".ratio_repeat.")]
+    text = (f"### The benchmark ({source})\n\n"
             + table(["graph", "contender", *(label for _, label in FIGURES)], rows)
-            + "\n\nPaired ratios (the median of per-round ratios, same process):\n\n"
+            + "\n\nPaired ratios of the first calls (the median of per-round ratios, a fresh "
+            "process per contender and round):\n\n"
             + table(["graph", "ratio", "value"], ratios))
+    if repeat_ratios:
+        text += ("\n\nPaired ratios of the repeats (the median of per-round ratios, same "
+                 "process, caches warm):\n\n" + table(["graph", "ratio", "value"], repeat_ratios))
+    return text
 
 
 # -- scaling ---------------------------------------------------------------------------------

@@ -25,9 +25,21 @@ Columns of the tidy table (one row per trial; typed: Int64, float64, boolean, st
   scale_error, f, f_truth, f_ratio_truth; with an optimum f_star, f_ratio = f/f*,
   optimum_start, flat_optimum, extent, and (beside a truth) opt_ate_rmse ... opt_rpe_10_rot
   against the optimum;
-- time and memory: setup_s, solve_s, total_s (the back-end's own), trial_s (the whole trial:
-  graph, solve, metrics), peak_rss_mb and base_rss_mb (timing trials only), blas_threads,
-  timing, iterations;
+- time and memory: setup_s, solve_s, total_s = setup_s + solve_s, the back-end's own figures
+  of the call whose estimate the row scores: in a timed trial the first call on the graph
+  (after the warm-up), so total_s = time.first_s, the figure `linslam solve --json` reports as
+  total_s; in an untimed trial its only call, made beside other trials (not evidence);
+  trial_s (the whole trial: graph, warm-up, solves, metrics); blas_threads, timing, iterations;
+  timed trials only (`experiments.measure.timing_protocol`), empty otherwise:
+  time.first_s, time.first_setup_s, time.first_solve_s (the first call on the trial's graph in
+  a fresh process that first solved time.warmup, a small generated graph of another
+  structure: the headline, what the verdicts use), time.median_s, time.median_setup_s,
+  time.median_solve_s (medians, each taken apart, of the time.repeats calls after it),
+  load_before and load_after (1-minute load average before the warm-up, after the last call),
+  solve_rss_mb (peak RSS of the first call above the RSS just before it; never 0: a rise below
+  the reading's resolution is the resolution, and solve_rss_floor is then true), peak_rss_mb
+  (the process's peak RSS at the end of the trial) and base_rss_mb (its RSS after importing
+  the back-ends, before the graph is built);
 - outcome: status, error (one line), message; from the back-end's diagnostics n_rejected,
   precision and recall of the rejected edges against the outlier labels, rho, n_gps_triangles;
 - files (relative to the folder): estimate_file, truth_file, labels_file, optimum_file; commit
@@ -78,8 +90,11 @@ VALUE_COLUMNS = (
     "ate_rmse_sim2", "scale_error", "f", "f_truth", "f_ratio_truth", "f_star", "f_ratio",
     "opt_ate_rmse", "opt_ate_max", "opt_rot_rmse", "opt_rpe_1", "opt_rpe_1_rot", "opt_rpe_10",
     "opt_rpe_10_rot", "flat_optimum", "optimum_start", "extent",
-    "setup_s", "solve_s", "total_s", "trial_s", "peak_rss_mb", "base_rss_mb", "blas_threads",
-    "timing", "iterations", "status", "error", "message",
+    "setup_s", "solve_s", "total_s", "trial_s", "time.first_s", "time.first_setup_s",
+    "time.first_solve_s", "time.median_s", "time.median_setup_s", "time.median_solve_s",
+    "time.repeats", "time.warmup", "load_before", "load_after", "solve_rss_mb",
+    "solve_rss_floor", "peak_rss_mb", "base_rss_mb", "blas_threads", "timing", "iterations",
+    "status", "error", "message",
     "n_rejected", "precision", "recall", "rho", "n_gps_triangles",
     "estimate_file", "truth_file", "labels_file", "optimum_file", "commit",
 )
@@ -87,11 +102,12 @@ VALUE_COLUMNS = (
 
 
 _INT_COLUMNS = frozenset({"seed", "poses", "edges", "n_gps", "n_outliers", "blas_threads",
-                          "iterations", "n_rejected", "n_gps_triangles"})
-_BOOL_COLUMNS = frozenset({"flat_optimum", "timing"})
+                          "iterations", "n_rejected", "n_gps_triangles", "time.repeats"})
+_BOOL_COLUMNS = frozenset({"flat_optimum", "timing", "solve_rss_floor"})
 _STR_COLUMNS = frozenset(ID_COLUMNS) - {"seed"} | {"reference", "optimum_start", "status", "error",
                                                   "message", "estimate_file", "truth_file",
-                                                  "labels_file", "optimum_file", "commit"}
+                                                  "labels_file", "optimum_file", "commit",
+                                                  "time.warmup"}
 _FLOAT_COLUMNS = frozenset(VALUE_COLUMNS) - _INT_COLUMNS - _BOOL_COLUMNS - _STR_COLUMNS
 _DTYPES = {**dict.fromkeys(_INT_COLUMNS, "Int64"), **dict.fromkeys(_BOOL_COLUMNS, "boolean"),
            **dict.fromkeys(_STR_COLUMNS, "string"), **dict.fromkeys(_FLOAT_COLUMNS, "float64")}

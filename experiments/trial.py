@@ -14,8 +14,13 @@ both, the optimum's trajectory metrics are the `opt_` columns. The optimum's cav
 unusable cache entry, an estimate below the cached f*, which makes it recompute the optimum with
 LM from that estimate as one more start) are `linslam: warning:` lines on stderr.
 
-Graphs are loaded and memory is read by `experiments.measure` (`peak_rss_mb`: the process's
-peak RSS, before the graph is built and after the trial).
+Graphs are loaded and memory is read by `experiments.measure`. A timed trial (`timing = true`,
+run alone in a fresh process by the runner) follows `experiments.measure.timing_protocol`: the
+method first solves a small generated graph of another structure (`time.warmup`), then the
+trial's graph once (the first call: the estimate the row scores, `setup_s`, `solve_s`, `total_s`
+and `time.first_*`, and its memory rise `solve_rss_mb`), then `TIMING_REPEATS` more times
+(`time.median_*`; every repeat is kept in the record's "timing"), with the load average before
+and after. An untimed trial solves once and leaves those columns empty.
 """
 
 from __future__ import annotations
@@ -34,7 +39,15 @@ from typing import Any
 
 import numpy as np
 
-from experiments.measure import generated_graph, peak_rss_mb, read_graph_file
+from experiments.measure import (
+    TIMING_REPEATS,
+    ProtocolResult,
+    generated_graph,
+    peak_rss_mb,
+    read_graph_file,
+    timing_protocol,
+    warmup_graph,
+)
 from experiments.measure import resolve_file as resolve_file
 from experiments.spec import GraphSpec, Trial
 from linslam.errors import InputError, LinslamError
@@ -153,6 +166,37 @@ def _accuracy(graph: PoseGraph, poses: np.ndarray, trial: Trial,
     return row, files
 
 
+def warmup_structure(trial: Trial) -> str:
+    """What the trial's graph is, for the choice of its warm-up: generator kind, file or label."""
+    return trial.graph.kind or trial.graph.file or trial.graph.label
+
+
+def timing_columns(result: ProtocolResult) -> dict[str, Any]:
+    """The row's `time.*`, load and memory columns of a timed trial."""
+    median = result.median
+    return {
+        "time.first_s": result.first.total_s, "time.first_setup_s": result.first.setup_s,
+        "time.first_solve_s": result.first.solve_s,
+        "time.median_s": median.total_s if median else None,
+        "time.median_setup_s": median.setup_s if median else None,
+        "time.median_solve_s": median.solve_s if median else None,
+        "time.repeats": len(result.repeats), "time.warmup": result.warmup,
+        "load_before": result.load_before, "load_after": result.load_after,
+        "solve_rss_mb": result.solve_rss_mb, "solve_rss_floor": result.solve_rss_floor,
+    }
+
+
+def timing_record(result: ProtocolResult) -> dict[str, Any]:
+    """Every call's times, for the trial record (the row keeps the first and the medians)."""
+    def times(t: Any) -> dict[str, float]:
+        return {"wall_s": t.wall_s, "setup_s": t.setup_s, "solve_s": t.solve_s}
+
+    return {"warmup": result.warmup, "first": times(result.first),
+            "repeats": [times(t) for t in result.repeats],
+            "rss_before_mb": result.rss_before_mb, "rss_peak_mb": result.rss_peak_mb,
+            "memory_reading": result.memory_reading}
+
+
 def base_row(trial: Trial, section: str) -> dict[str, Any]:
     """The identifying columns of a trial's row."""
     row: dict[str, Any] = {
@@ -202,7 +246,15 @@ def execute_trial(trial: Trial, section: str = "", optimum_cache: str | None = N
             method = methods[trial.method.name]
             config = method.config(trial.method.overrides)
             record["config"] = to_dict(config)
-            est = method.solve(graph, config)
+            if trial.timing:
+                result = timing_protocol(lambda g: method.solve(g, config), graph,
+                                         warmup_graph(warmup_structure(trial), graph),
+                                         TIMING_REPEATS)
+                est = result.estimate
+                row.update(timing_columns(result))
+                record["timing"] = timing_record(result)
+            else:
+                est = method.solve(graph, config)
             record.update(config=est.config, phases=est.phases, backend_cost=est.cost,
                           diagnostics=_json_diagnostics(est.diagnostics))
             row.update(setup_s=est.setup_s, solve_s=est.solve_s, total_s=est.total_s,

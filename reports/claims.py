@@ -16,6 +16,8 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from reports.data import with_shown_figures
+
 Verdict = Literal["supported", "not supported", "mixed", "no data"]
 
 #: C1: linear-best counts as "as accurate" when its median ATE is at most this times LM's
@@ -63,7 +65,9 @@ def _median(rows: pd.DataFrame, graph: str, method_base: str, col: str) -> float
 C1_HYPOTHESIS = ("The linear back-end is faster than nonlinear optimisation (GTSAM LM), at "
                  "comparable accuracy.")
 C1_RULE = (
-    "Per graph, medians over seeds of total time (setup + solve) and ATE against the truth. "
+    "Per graph, medians over seeds of time (setup + solve of the first call on the graph after "
+    "a warm-up on another graph, time.first_s; total_s for an untimed run, which is no "
+    "evidence) and ATE against the truth. "
     f"Supported: linear-best is faster than gtsam-lm and its ATE is at most {C1_ACCURACY_FACTOR}x "
     "LM's on every graph. Not supported: neither linear-best nor linear-paper is faster than "
     "gtsam-lm on any graph. Mixed: anything between (e.g. only the paper preset is faster, at "
@@ -72,16 +76,16 @@ C1_RULE = (
 
 
 def judge_c1(rows: pd.DataFrame) -> Claim:
-    ok = _ok(rows)
+    ok = with_shown_figures(_ok(rows))
     graphs = list(dict.fromkeys(ok["graph"]))
     best_wins, any_fast, parts = 0, 0, []
     usable = 0
     for g in graphs:
-        t_lm, a_lm = (_median(ok, g, "gtsam-lm", "total_s"),
+        t_lm, a_lm = (_median(ok, g, "gtsam-lm", "time_s"),
                       _median(ok, g, "gtsam-lm", "ate_rmse"))
-        t_b, a_b = (_median(ok, g, "linear-best", "total_s"),
+        t_b, a_b = (_median(ok, g, "linear-best", "time_s"),
                     _median(ok, g, "linear-best", "ate_rmse"))
-        t_p, a_p = (_median(ok, g, "linear-paper", "total_s"),
+        t_p, a_p = (_median(ok, g, "linear-paper", "time_s"),
                     _median(ok, g, "linear-paper", "ate_rmse"))
         if not (np.isfinite(t_lm) and (np.isfinite(t_b) or np.isfinite(t_p))):
             continue
@@ -101,7 +105,8 @@ def judge_c1(rows: pd.DataFrame) -> Claim:
 
 C2_HYPOTHESIS = "The EKF's cost grows rapidly with the map (time and memory against poses)."
 C2_RULE = (
-    "Least-squares slope of log(median total time) on log(poses) per method. Supported: the "
+    "Least-squares slope of log(median time: time.first_s, or total_s untimed) on log(poses) "
+    "per method. Supported: the "
     f"EKF's slope is at least {C2_MIN_SLOPE} and exceeds every other method's by at least "
     f"{C2_MIN_MARGIN}. Not supported: the EKF's slope is not above every other method's. "
     "Mixed: between. Peak memory slopes are reported beside."
@@ -120,8 +125,9 @@ def slopes(rows: pd.DataFrame, col: str) -> dict[str, float]:
 
 
 def judge_c2(rows: pd.DataFrame) -> Claim:
-    time_slopes = slopes(rows, "total_s")
-    mem = slopes(rows, "rss_growth_mb") if "rss_growth_mb" in rows else {}
+    rows = with_shown_figures(rows)
+    time_slopes = slopes(rows, "time_s")
+    mem = slopes(rows, "memory_mb")
     ekf = time_slopes.get("ekf", float("nan"))
     others = [v for k, v in time_slopes.items() if k != "ekf" and np.isfinite(v)]
     if not np.isfinite(ekf) or not others:

@@ -122,7 +122,51 @@ def load_results(folder: str | Path) -> Results:
     if "peak_rss_mb" in rows and "base_rss_mb" in rows:  # what the trial itself added
         rows["rss_growth_mb"] = (pd.to_numeric(rows["peak_rss_mb"], errors="coerce")
                                  - pd.to_numeric(rows["base_rss_mb"], errors="coerce"))
+    shown = with_shown_figures(rows)
+    rows["time_s"], rows["memory_mb"] = shown["time_s"], shown["memory_mb"]
     return Results(path, rows, spec, damaged)
+
+
+def _numeric(rows: pd.DataFrame, col: str) -> pd.Series:
+    if col not in rows:
+        return pd.Series(np.nan, index=rows.index, dtype="float64")
+    return pd.to_numeric(rows[col], errors="coerce").astype("float64")
+
+
+def with_shown_figures(rows: pd.DataFrame) -> pd.DataFrame:
+    """`rows` with the figures the tables and figures show (a copy; idempotent):
+    - `time_s`: `time.first_s` (the first call after a warm-up on another graph, timed trials)
+      where there is one, else `total_s` (the single in-process call of an untimed trial);
+    - `memory_mb`: `solve_rss_mb` (the first call's peak above the RSS just before it) where
+      there is one, else `rss_growth_mb` (results written before the timing protocol)."""
+    out = rows.copy()
+    out["time_s"] = _numeric(rows, "time.first_s").fillna(_numeric(rows, "total_s"))
+    out["memory_mb"] = _numeric(rows, "solve_rss_mb").fillna(_numeric(rows, "rss_growth_mb"))
+    return out
+
+
+def timed_trials(rows: pd.DataFrame) -> pd.Series:
+    """Which rows ran the timing protocol (they have a `time.first_s`)."""
+    return _numeric(rows, "time.first_s").notna()
+
+
+def timing_note(rows: pd.DataFrame) -> str:
+    """What was done to get the times of `rows`, for a caption."""
+    timed = timed_trials(rows)
+    repeats = sorted({int(r) for r in _numeric(rows, "time.repeats").dropna()})
+    median = (f"median of {'/'.join(map(str, repeats))} repeats beside" if repeats
+              else "no repeats")
+    protocol = ("first call on the graph after a warm-up on another graph (a fresh process per "
+                f"trial, BLAS on one thread), {median}")
+    if len(rows) and timed.all():
+        return f"time: {protocol}"
+    if not timed.any():
+        if "timing" in rows and rows["timing"].fillna(False).astype(bool).any():
+            return ("timed before the warm-up protocol: single cold calls in fresh processes, "
+                    "no repeats")
+        return "untimed run: times are single in-process calls, not evidence"
+    return (f"time: for the {int(timed.sum())} timed trials, {protocol}; the other trials are "
+            "untimed: single in-process calls, not evidence")
 
 
 def _usable_row(folder: Path, trial_id: str) -> tuple[dict[str, Any] | None, str]:

@@ -17,7 +17,14 @@ import pandas as pd
 
 from reports import figures
 from reports.claims import Claim
-from reports.data import Results, ok_rows, safe_name
+from reports.data import (
+    Results,
+    ok_rows,
+    safe_name,
+    timed_trials,
+    timing_note,
+    with_shown_figures,
+)
 from reports.tables import Column, Statistic, Table, aggregate
 
 ATE = Column("ate_rmse", "ATE [m]")
@@ -25,10 +32,25 @@ ROT = Column("rot_rmse", "rot. RMSE [rad]")
 F_RATIO = Column("f_ratio", "f/f* [-]")
 F_TRUTH = Column("f_ratio_truth", "f/f_truth [-]")
 TOTAL_MS = Column("total_s", "total [ms]", scale=1000.0)
+"""The call whose estimate the row scores (in a timed trial: the first call, = time.first_s)."""
+TIME_MS = Column("time_s", "first call [ms]", scale=1000.0)
+"""`reports.data.with_shown_figures`'s time: time.first_s, or total_s for untimed trials (the
+tables that show it name the figure through `time_column` and `timing_note`)."""
+MEDIAN_MS = Column("time.median_s", "repeat median [ms]", scale=1000.0)
+"""The median of a timed trial's repeats after its first call."""
 SOLVE_MS = Column("solve_s", "solve [ms]", scale=1000.0)
 SCALE = Column("scale_error", "scale error [-]")
-RSS = Column("rss_growth_mb", "memory [MB]")
-"""Peak resident memory of the trial's fresh process above its level after imports."""
+RSS = Column("memory_mb", "memory [MB]")
+"""Peak resident memory of the first call above the process's level just before it
+(`solve_rss_mb`; for results before the timing protocol, above the level after imports)."""
+
+
+def time_column(rows: pd.DataFrame) -> Column:
+    """TIME_MS, its header naming the figure: the first call when every row ran the timing
+    protocol, an in-process call otherwise."""
+    if len(rows) and timed_trials(rows).all():
+        return TIME_MS
+    return Column("time_s", "time [ms]", scale=1000.0)
 PRECISION = Column("precision", "precision [-]", better="higher")
 RECALL = Column("recall", "recall [-]", better="higher")
 REJECTED = Column("n_rejected", "rejected [edges]", better="none")
@@ -133,6 +155,7 @@ def main_table(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str, captio
                keys: Sequence[str] = ("graph", "method"),
                columns: Sequence[Column] | None = None) -> str:
     """The usual accuracy and time table; columns without data are left out."""
+    rows = with_shown_figures(rows)
     cols = [c for c in (columns or (ATE, F_RATIO, F_TRUTH, TOTAL_MS))
             if c.key in rows and pd.to_numeric(rows[c.key], errors="coerce").notna().any()]
     table = aggregate(rows, list(keys), cols, ctx.name(stem), caption, ctx.statistic,
@@ -211,24 +234,26 @@ def trajectory_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,
         return
 
 
-MEMORY_CAPTION = ("peak resident memory of each trial's fresh process above its level after "
-                  "imports, against poses (log-log), slope per method; a method whose peak never "
-                  "rose above that level (0 MB) has no points")
+MEMORY_CAPTION = ("peak resident memory of each trial's first call above the process's level "
+                  "just before it, against poses (log-log), slope per method; a rise below the "
+                  "reading's resolution is shown as that resolution, not 0")
 
 
 def time_and_memory_against_poses(
     ctx: Context, sec: Section, ok: pd.DataFrame, stem: str, title: str, time_caption: str
 ) -> tuple[dict[str, float], dict[str, float]]:
-    """The median total time against poses (log-log, slopes) and, where the rows have it, the
-    peak memory above start against poses; returns the time and memory slopes per method."""
-    paths, time_slopes = figures.time_vs_poses(ok, "total_s", "total time [s]", ctx.figures,
+    """The median time (`time_s`: the first call, or total_s untimed) against poses (log-log,
+    slopes) and, where the rows have it, the memory rise against poses; returns the time and
+    memory slopes per method. The time caption gets what was timed (`timing_note`)."""
+    ok = with_shown_figures(ok)
+    paths, time_slopes = figures.time_vs_poses(ok, "time_s", "time [s]", ctx.figures,
                                                ctx.name(f"{stem}time"),
                                                title=f"{title}time against poses")
-    add_figure(sec, paths, time_caption)
-    memory = pd.to_numeric(ok.get("rss_growth_mb"), errors="coerce")
+    add_figure(sec, paths, f"{time_caption} ({timing_note(ok)})")
+    memory = pd.to_numeric(ok.get("memory_mb"), errors="coerce")
     if memory is None or not memory.notna().any():
         return time_slopes, {}
-    paths, memory_slopes = figures.time_vs_poses(ok, "rss_growth_mb", "memory above start [MB]",
+    paths, memory_slopes = figures.time_vs_poses(ok, "memory_mb", "memory above pre-solve [MB]",
                                                  ctx.figures, ctx.name(f"{stem}memory"),
                                                  title=f"{title}memory against poses")
     caption = f"{title}median {MEMORY_CAPTION}" if title else f"Median {MEMORY_CAPTION}"

@@ -15,10 +15,17 @@ import pandas as pd
 
 from reports import figures
 from reports.claims import Claim, judge_c1, judge_c2, judge_c3, judge_c4, judge_c5, slopes
-from reports.data import estimate_graph, ok_rows, reference_poses
+from reports.data import (
+    estimate_graph,
+    ok_rows,
+    reference_poses,
+    timing_note,
+    with_shown_figures,
+)
 from reports.sections.common import (
     ATE,
     F_TRUTH,
+    MEDIAN_MS,
     PRECISION,
     RECALL,
     ROT,
@@ -31,6 +38,7 @@ from reports.sections.common import (
     failures_block,
     main_table,
     time_and_memory_against_poses,
+    time_column,
     trajectory_figure,
 )
 
@@ -69,30 +77,34 @@ def build(ctx: Context, title: str) -> Section:
 
 
 def _c1(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
-    main_table(ctx, sec, rows, "c1", "C1: accuracy against the truth and time (setup + solve; "
-               "timed trials run alone, BLAS on one thread).",
-               columns=(ATE, ROT, F_TRUTH, TOTAL_MS))
+    rows = with_shown_figures(rows)
+    note = timing_note(rows)
+    main_table(ctx, sec, rows, "c1", f"C1: accuracy against the truth and time (setup + solve; "
+               f"{note}).", columns=(ATE, ROT, F_TRUTH, time_column(rows), MEDIAN_MS))
     ok = ok_rows(rows)
     graphs = list(dict.fromkeys(ok["graph"]))
     methods = list(dict.fromkeys(ok["method"]))
-    for col, label, stem in (("total_s", "total time [s] (median)", "c1-time"),
-                             ("ate_rmse", "ATE against truth [m] (median)", "c1-ate")):
+    for col, label, stem, caption in (
+            ("time_s", f"{time_column(rows).title.replace('[ms]', '[s]')} (median)", "c1-time",
+             f" ({note})"),
+            ("ate_rmse", "ATE against truth [m] (median)", "c1-ate", "")):
         table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
         paths = figures.grouped_bars(table, graphs, methods, label, ctx.figures, ctx.name(stem),
                                      title="C1")
-        add_figure(sec, paths, f"C1: {label} per graph and method")
+        add_figure(sec, paths, f"C1: {label} per graph and method{caption}")
     trajectory_figure(ctx, sec, rows, "c1")
 
 
 def _c2(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
-    main_table(ctx, sec, rows, "c2", "C2: time and memory (peak resident memory above the "
-               "process's "
-               "level after imports; timed trials only) against poses.",
-               keys=("poses", "method"), columns=(TOTAL_MS, RSS, ATE))
+    rows = with_shown_figures(rows)
+    main_table(ctx, sec, rows, "c2", f"C2: time ({timing_note(rows)}) and memory (peak resident "
+               "memory of the first call above the process's level just before it; timed "
+               "trials only) against poses.",
+               keys=("poses", "method"), columns=(time_column(rows), MEDIAN_MS, RSS, ATE))
     ok = ok_rows(rows)
-    time_and_memory_against_poses(ctx, sec, ok, "c2-", "C2: ", "C2: median total time against "
+    time_and_memory_against_poses(ctx, sec, ok, "c2-", "C2: ", "C2: median time against "
                                   "poses (log-log), least-squares slope per method in the legend")
-    s = slopes(ok, "total_s")
+    s = slopes(ok, "time_s")
     sec.blocks.append("Time slopes: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()
                                                    if np.isfinite(v)) + ".")
 

@@ -8,10 +8,11 @@ import numpy as np
 import pandas as pd
 
 from reports import figures
-from reports.data import ok_rows, swept_columns
+from reports.data import ok_rows, swept_columns, timing_note
 from reports.sections.common import (
     ATE,
     F_RATIO,
+    MEDIAN_MS,
     PRECISION,
     RECALL,
     REJECTED,
@@ -28,6 +29,7 @@ from reports.sections.common import (
     main_table,
     parameter_figures,
     time_and_memory_against_poses,
+    time_column,
     trajectory_figure,
 )
 from reports.tables import Column, aggregate, md_cell
@@ -118,11 +120,13 @@ def scaling(ctx: Context, title: str) -> Section:
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         ok = ok_rows(rows)
-        main_table(c, s, rows, "table", "Time and memory (peak resident memory above the "
-                   "process's level after imports) against poses.",
-                   keys=("poses", "method"), columns=(TOTAL_MS, SOLVE_MS, RSS, ATE))
+        main_table(c, s, rows, "table", f"Time ({timing_note(rows)}; the solve column is the "
+                   "same call's solve phase) and memory (peak resident memory of the first call "
+                   "above the process's level just before it) against poses.",
+                   keys=("poses", "method"),
+                   columns=(time_column(rows), MEDIAN_MS, SOLVE_MS, RSS, ATE))
         sl, ml = time_and_memory_against_poses(
-            c, s, ok, "", "", "Median total time against poses (log-log); least-squares slope "
+            c, s, ok, "", "", "Median time against poses (log-log); least-squares slope "
             "of log time on log poses per method in the legend")
         lines = ["| method | time slope | memory slope | largest n solved |", "|---|---|---|---|"]
         for m in sl:

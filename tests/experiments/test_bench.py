@@ -111,3 +111,51 @@ def test_the_reference_is_timed_in_the_contenders_rounds(monkeypatch):
     assert runs["linear-paper"]["total"] == [10.0, 20.0, 30.0]
     # ratios pair the rounds: 10/3, 20/8, 30/11 have the median 2.727..., not 20/8 = 2.5
     assert bench.paired_ratio(runs["linear-paper"]["total"], rounds) == pytest.approx(30 / 11)
+
+
+def fresh_figures(total_s: float, before: float = 100.0, peak: float = 100.0) -> dict[str, float]:
+    return {"total_s": total_s, "setup_s": total_s / 4, "solve_s": 3 * total_s / 4,
+            "before_mb": before, "peak_mb": peak}
+
+
+def test_first_call_keys_are_medians_of_the_fresh_processes():
+    from experiments.measure import MEMORY_RESOLUTION_MB
+
+    fresh = [fresh_figures(0.3, peak=110.0), fresh_figures(0.1, peak=104.0),
+             fresh_figures(0.2, peak=100.0)]
+    out = bench.first_call_metrics("g.linear_best", fresh, rss=True)
+    assert out["g.linear_best.first_s"].value == 0.2
+    assert out["g.linear_best.first_setup_s"].value == pytest.approx(0.05)
+    assert out["g.linear_best.solve_rss_mb"].value == 4.0  # rises 10, 4, 0 -> resolution
+    flat = bench.first_call_metrics("g.x", [fresh_figures(0.1)], rss=True)
+    assert flat["g.x.solve_rss_mb"].value == MEMORY_RESOLUTION_MB > 0
+    assert "g.x.solve_rss_mb" not in bench.first_call_metrics("g.x", fresh, rss=False)
+
+
+def test_headline_ratios_are_on_first_calls_and_repeat_ratios_apart():
+    first = {"gtsam-lm": [1.0, 3.0], "linear-best": [0.5, 1.0]}
+    out = bench.ratio_metrics("intel", "ratio", first)
+    assert set(out) == {"intel.ratio.gtsam_lm_over_linear_best"}
+    assert out["intel.ratio.gtsam_lm_over_linear_best"].value == 2.5  # median of 2 and 3
+    repeat = bench.ratio_metrics("intel", "ratio_repeat", first)
+    assert set(repeat) == {"intel.ratio_repeat.gtsam_lm_over_linear_best"}
+
+
+def test_compare_gates_on_first_call_ratios_not_on_repeat_ratios():
+    base = {"g.ratio.a_over_b": Metric(5.0, "ratio", "higher"),
+            "g.ratio_repeat.a_over_b": Metric(5.0, "ratio", "higher")}
+    worse = {k: Metric(1.0, "ratio", "higher") for k in base}
+    assert [r.key for r in compare(worse, base)] == ["g.ratio.a_over_b"]
+
+
+@pytest.mark.slow
+def test_bench_graph_key_contract_on_a_tiny_generated_graph(tmp_path):
+    contenders = [bench.Contender(n, n, {}) for n in ("linear-best", "gtsam-lm")]
+    out, _ = bench.bench_graph("manhattan-60", tmp_path, contenders, repeats=1, rss=True)
+    for c in ("linear_best", "gtsam_lm"):
+        for figure in ("first_s", "first_setup_s", "first_solve_s", "total_s", "cold_s",
+                       "solve_rss_mb", "f_ratio"):
+            assert f"manhattan_60.{c}.{figure}" in out, (c, figure)
+        assert out[f"manhattan_60.{c}.solve_rss_mb"].value > 0
+    assert "manhattan_60.ratio.gtsam_lm_over_linear_best" in out
+    assert "manhattan_60.ratio_repeat.gtsam_lm_over_linear_best" in out

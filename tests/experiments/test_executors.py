@@ -49,6 +49,10 @@ def test_timing_trials_run_alone_in_fresh_processes(tmp_path):
     assert frame.timing.all() and (frame.status != "failed").all()
     assert (frame.blas_threads == 1).all()
     assert (frame.peak_rss_mb >= frame.base_rss_mb).all() and (frame.base_rss_mb > 0).all()
+    # the timing protocol: warm-up on another structure, first call, repeats, memory rise
+    assert (frame["time.first_s"] == frame.total_s).all() and (frame["time.repeats"] == 5).all()
+    assert (frame["time.median_s"] > 0).all() and frame.load_before.notna().all()
+    assert (frame["time.warmup"] == "intel-200").all() and (frame.solve_rss_mb > 0).all()
     pids = {json.loads((tmp_path / "res" / "trials" / f"{i}.json").read_text())["pid"]
             for i in frame.trial_id}
     assert len(pids) == 2 and os.getpid() not in pids

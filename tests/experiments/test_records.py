@@ -36,7 +36,7 @@ def test_render_is_deterministic_and_ranks_the_grid(tmp_path):
     assert text == records.render(**paths)
     grid = text.split("### The benchmark")[0]
     assert grid.index("| 300 | paper | gn2 | 1.00012 |") < grid.index("| 30 | paper | linear |")
-    assert "| intel | linear_best | 0.01235 | - | 1.00001 |" in text
+    assert "| intel | linear_best | - | 0.01235 | - | 1.00001 |" in text  # no first_s
     assert "| intel | gtsam_lm_over_linear_best | 5.25 |" in text
     assert "| ekf | 4000 | - | - | - | failed | exit 1: refused |" in text
     assert "| linear-best | - |" in text

@@ -84,3 +84,28 @@ def test_c5_rule():
     assert claims.judge_c5(c5(0.01, 0.5)).verdict == "supported"
     assert claims.judge_c5(c5(0.2, 0.5)).verdict == "mixed"
     assert claims.judge_c5(c5(0.6, 0.5)).verdict == "not supported"
+
+
+def test_c1_judges_the_first_call_when_the_trials_were_timed():
+    frame = c1_rows(2.0, 3.0, 0.1)  # by total_s: not supported
+    frame["time.first_s"] = frame["method"].map({"gtsam-lm": 1.0, "linear-best": 0.5,
+                                                 "linear-paper": 0.2})
+    assert claims.judge_c1(frame).verdict == "supported"
+
+
+def test_time_captions_say_what_was_timed():
+    from reports.data import timing_note
+    from reports.sections.common import time_column
+
+    untimed = pd.DataFrame({"total_s": [0.1, 0.2]})
+    assert timing_note(untimed) == ("untimed run: times are single in-process calls, "
+                                    "not evidence")
+    assert time_column(untimed).title == "time [ms]"
+    older = untimed.assign(timing=[True, True])  # timed results before the protocol
+    assert timing_note(older).startswith("timed before the warm-up protocol")
+    timed = untimed.assign(**{"time.first_s": [0.1, 0.2], "time.repeats": [5, 5]})
+    note = timing_note(timed)
+    assert note.startswith("time: first call on the graph after a warm-up on another graph")
+    assert "median of 5 repeats beside" in note and time_column(timed).title == "first call [ms]"
+    mixed = timed.assign(**{"time.first_s": [0.1, None]})
+    assert "1 timed trials" in timing_note(mixed) and "untimed" in timing_note(mixed)

@@ -39,6 +39,8 @@ def test_every_quick_config_runs_and_reports(tmp_path, capsys):
     for title in ("## Claims", "## Reproducing the paper's claims", "## Knobs of the linear",
                   "## Accuracy against noise", "## Outliers", "## Scaling", "## Initialization"):
         assert title in text, title
+    # the quick variants are untimed: their time captions say so
+    assert "untimed run: times are single in-process calls, not evidence" in text
     verdicts = re.findall(r"^\| (C[1-5]) \| .*? \| \*\*(.+?)\*\* \|", text, flags=re.M)
     assert [k for k, _ in verdicts] == ["C1", "C2", "C3", "C4", "C5"]
     assert {v for _, v in verdicts} <= {"supported", "not supported", "mixed", "no data"}

@@ -78,6 +78,7 @@ from linslam.linear.sparse_solve import (
     resolve_solver,
 )
 from linslam.linear.structure import BlockPattern, Ordering, block_pattern
+from linslam.linear.threads import blas_threads, choose_blas_threads
 from linslam.methods import named, register
 from linslam.outliers import VerifiedSolution
 from linslam.types import ComplexArray, FloatArray, IntArray
@@ -332,9 +333,15 @@ def solve_linear(
     """Run the linear back-end on `graph`; `extra` adds equations (GPS) on the same unknowns.
 
     `method` is the name recorded in the `Estimate`. Outlier removal is the registry's phase
-    before this (`linslam.methods`).
+    before this (`linslam.methods`). BLAS runs on `choose_blas_threads` threads, reported as
+    `diagnostics["blas_threads"]`.
     """
-    return finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+    per_node = 3 if config.refine.position_refinement == "gauss-newton" else 2
+    threads = choose_blas_threads(per_node * graph.n_poses, config.solver_options.blas_threads)
+    with blas_threads(threads):
+        est = finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+    est.diagnostics["blas_threads"] = threads
+    return est
 
 
 def finish_linear(

@@ -31,7 +31,9 @@ AnchorChoice = Literal["graph", "center"]
 GaussNewtonSolver = Literal["direct", "pcg", "reuse"]
 GaussNewtonUpdate = Literal["pose", "rotation"]
 SolverName = Literal["auto", "cholmod", "scipy"]
-OrderingName = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
+OrderingName = Literal[
+    "auto", "amd", "metis", "nesdis", "colamd", "natural", "cheapest"
+]
 GpsMode = Literal["triangles", "absolute", "both", "none"]
 GpsWeighting = Literal["paper", "per-fix"]
 GpsProjection = Literal["local", "utm"]
@@ -166,7 +168,20 @@ class SolverOptions:
 
     ordering: OrderingName = "auto"
     """CHOLMOD's fill-reducing node ordering, shared by every system ("auto": AMD up to 50,000
-    poses, METIS beyond; `linslam.linear.structure`). SuperLU uses its own."""
+    poses, METIS beyond; "cheapest": the fewer-flops of AMD and NESDIS, for sweeps that reuse
+    one structure; `linslam.linear.structure.Ordering`). SuperLU uses its own."""
+
+    blas_threads: int | None = None
+    """BLAS threads during the solve; None ("auto"): one while every system is factored
+    simplicially, the usable cores when one is large enough for the supernodal factorization's
+    dense blocks (`linslam.linear.threads`). Set for the solve, never inherited; reported as
+    `diagnostics["blas_threads"]`."""
+
+    def __post_init__(self) -> None:
+        if self.blas_threads is not None and not (
+                isinstance(self.blas_threads, int) and self.blas_threads >= 1):
+            raise ValueError(f"blas_threads must be an integer >= 1 or None, got "
+                             f"{self.blas_threads!r}")
 
 
 _REFINE_OFF = RefineOptions()
@@ -185,6 +200,7 @@ FLAT_KEYS: dict[str, tuple[str | None, str]] = {
     "eps_thres": (None, "eps_thres"),
     "solver": ("solver_options", "solver"),
     "ordering": ("solver_options", "ordering"),
+    "blas_threads": ("solver_options", "blas_threads"),
     "anchor": (None, "anchor"),
     "anchor_choice": (None, "anchor_choice"),
     "gps_mode": ("gps", "mode"),

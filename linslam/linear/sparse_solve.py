@@ -141,7 +141,8 @@ def factorize(
     M.sort_indices()
     if backend == "cholmod":
         assert _cholmod is not None
-        method = "natural" if preordered else ("amd" if ordering == "auto" else ordering)
+        unordered = "amd" if ordering in ("auto", "cheapest") else ordering
+        method = "natural" if preordered else unordered
         mode = "auto" if M.shape[0] > SUPERNODAL_ABOVE else "simplicial"
         key = (pattern_key or pattern_digest(M), M.dtype.kind, method, mode)
         try:

@@ -8,7 +8,9 @@ fill-reducing ordering of the n-node graph (`node_ordering`), expanded per block
 all. `block_pattern` turns it into a `BlockPattern`: the CSC pattern of the reduced,
 permuted normal matrix and the position of every entry of every edge's 2k x 2k block in it,
 so a normal matrix is assembled by one sparse product (`BlockPattern.operator`, cached with the
-pattern; one `bincount` for very large graphs) and never sliced (`H[keep][:, keep]`).
+pattern and built when a pattern's second real matrix is assembled: the first, and every one of
+very large graphs, is one `bincount`, which sums the same entries in the same order) and never
+sliced (`H[keep][:, keep]`).
 Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
 noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
 caches the symbolic factorization by the pattern in the same way.
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache, cached_property
 from typing import Literal
 
@@ -29,15 +31,18 @@ from numpy.typing import NDArray
 from linslam.linear.factor_cache import LRU, _cholmod, clear_symbolic_cache
 from linslam.types import FloatArray, IntArray, SparseIndexArray
 
-Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural"]
+Ordering = Literal["auto", "amd", "metis", "nesdis", "colamd", "natural", "cheapest"]
 """Fill-reducing ordering of the node graph: CHOLMOD's AMD, METIS, nested dissection (NESDIS),
-COLAMD, none ("natural", the node order of the file), or "auto": up to `METIS_ABOVE` nodes
-whichever of `AUTO_CANDIDATES` gives the node graph's Cholesky factor fewer flops (sum of the
-squared column counts; every block system's factor has k^3 times as many, so the choice
-carries over), METIS beyond (on large graphs METIS's factor takes far fewer flops, and
-comparing would cost an analysis more)."""
+COLAMD, none ("natural", the node order of the file), "cheapest": whichever of
+`AUTO_CANDIDATES` gives the node graph's Cholesky factor fewer flops (sum of the squared column
+counts; every block system's factor has k^3 times as many, so the choice carries over), or
+"auto": AMD up to `METIS_ABOVE` nodes, METIS beyond. "auto" is what a graph solved once needs:
+AMD on the node graph costs a small part of one numeric factorization, while NESDIS (and so
+"cheapest", which runs both) costs more than it saves in a single solve; "cheapest" pays off
+in sweeps that reuse one structure (the ordering is cached by it)."""
 
-#: "auto" ordering: METIS for node graphs of more nodes than this
+#: "auto" ordering: AMD up to this many nodes, METIS beyond (on large graphs METIS's factor
+#: takes far fewer flops than AMD's)
 METIS_ABOVE = 50_000
 
 #: patterns whose edges' blocks hold more entries (m 4 k^2) than this are assembled by
@@ -46,7 +51,7 @@ METIS_ABOVE = 50_000
 #: MB, built in O(entries) once per structure
 OPERATOR_MAX = 4_000_000
 
-#: "auto" ordering up to `METIS_ABOVE` nodes: the candidates compared by factor flops
+#: "cheapest" ordering: the candidates compared by factor flops
 AUTO_CANDIDATES: tuple[Ordering, ...] = ("amd", "nesdis")
 
 _ORDERINGS: LRU[IntArray] = LRU()
@@ -97,13 +102,13 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto")
     """
     if ordering == "natural" or _cholmod is None or n <= 1:
         return np.arange(n)
-    if ordering == "auto" and n > METIS_ABOVE:
-        ordering = "metis"
+    if ordering == "auto":
+        ordering = "metis" if n > METIS_ABOVE else "amd"
     key = (edges_key(i, j, n), ordering)
     hit = _ORDERINGS.fetch(key)
     if hit is not None:
         return hit
-    if ordering == "auto":
+    if ordering == "cheapest":
         return _ORDERINGS.store(key, cheapest_ordering(i, j, n)[1])
     factor = _cholmod.analyze(node_adjacency(i, j, n), mode="simplicial", ordering_method=ordering)
     return _ORDERINGS.store(key, np.asarray(factor.P(), dtype=np.int64))
@@ -210,6 +215,9 @@ class BlockPattern:
     fixed node (dropped)."""
     key: bytes
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
+    real_assemblies: list[int] = field(default_factory=lambda: [0], repr=False)
+    """How many real matrices were assembled in this pattern (one mutable count): the first is
+    scattered by `np.bincount`, later ones by `operator` (`upper_matrix`)."""
 
     @property
     def size(self) -> int:
@@ -237,7 +245,12 @@ class BlockPattern:
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
-        if not self.assembled_by_operator:
+        first_real = not np.iscomplexobj(U) and self.real_assemblies[0] == 0
+        if not np.iscomplexobj(U):
+            self.real_assemblies[0] += 1
+        # building the real operator costs a few bincounts: a structure solved once never
+        # needs it, and both sum every entry in the same order (the same matrix, bit for bit)
+        if not self.assembled_by_operator or (first_real and "operator" not in self.__dict__):
             return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
         if np.iscomplexobj(U):
             # one real product on the interleaved (real, imaginary) parts, none copied

@@ -22,7 +22,7 @@ from linslam.linear.sparse_solve import _SYMBOLIC, cholmod_available, factorize
 from tests.linslam.linear.builders import grid_with_loops, tree_with_chords
 
 needs_cholmod = pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
-ORDERINGS = ["auto", "amd", "metis", "nesdis", "colamd", "natural"]
+ORDERINGS = ["auto", "amd", "metis", "nesdis", "colamd", "natural", "cheapest"]
 CASES = [("scipy", "amd")] + [pytest.param("cholmod", o, marks=needs_cholmod) for o in ORDERINGS]
 
 
@@ -64,7 +64,7 @@ def test_edge_systems_match_dense_lstsq(solver, ordering, k):
 
 
 @pytest.mark.parametrize(("solver", "ordering"), CASES)
-@pytest.mark.parametrize(("k", "fixed"), [(3, 4), (2, 0), (1, 9), (3, -1)])
+@pytest.mark.parametrize(("k", "fixed"), [(3, 4), (2, 0), (1, 9), (3, -1), (2, 29), (1, 29)])
 def test_pattern_matrix_equals_the_sliced_normal_matrix(solver, ordering, k, fixed):
     g = noisy_graph(2)
     rng = np.random.default_rng(6)
@@ -212,7 +212,7 @@ def dense_factor_flops(i, j, n, perm):
 
 
 @pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
-def test_auto_ordering_takes_the_cheapest_candidate_factor():
+def test_cheapest_ordering_takes_the_cheapest_candidate_factor():
     g = grid_with_loops(12, 14)  # a lattice with revisits: nested dissection's home ground
     name, perm = structure.cheapest_ordering(g.i, g.j, g.n_poses)
     assert name in structure.AUTO_CANDIDATES
@@ -221,7 +221,22 @@ def test_auto_ordering_takes_the_cheapest_candidate_factor():
              for o in structure.AUTO_CANDIDATES}
     assert dense_factor_flops(g.i, g.j, g.n_poses, perm) == min(flops.values())
     structure.clear_caches()
-    assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "auto"), perm)
+    assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "cheapest"), perm)
+
+
+@pytest.mark.skipif(not cholmod_available(), reason="scikit-sparse not installed")
+def test_auto_ordering_is_amd_on_the_node_graph_below_metis_above(monkeypatch):
+    g = grid_with_loops(12, 14)
+    structure.clear_caches()
+    auto = structure.node_ordering(g.i, g.j, g.n_poses, "auto")
+    amd = structure._cholmod.analyze(structure.node_adjacency(g.i, g.j, g.n_poses),
+                                     mode="simplicial", ordering_method="amd").P()
+    assert np.array_equal(auto, amd)
+    monkeypatch.setattr(structure, "METIS_ABOVE", g.n_poses - 1)
+    structure.clear_caches()
+    assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "auto"),
+                          structure.node_ordering(g.i, g.j, g.n_poses, "metis"))
+    structure.clear_caches()
 
 
 @pytest.mark.parametrize("k", [1, 2, 3])
@@ -277,3 +292,41 @@ def test_edges_key_is_remembered_per_array_object_and_edges_are_read_only():
     before = structure.edges_key(i, j, g.n_poses)
     j[0] = (j[0] + 1) % g.n_poses
     assert structure.edges_key(i, j, g.n_poses) != before
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+@pytest.mark.parametrize("fixed", [0, 6, 29, -1])
+def test_first_real_matrix_is_scattered_and_equals_the_operators_bit_for_bit(k, fixed):
+    g = noisy_graph(4)
+    rng = np.random.default_rng(k)
+    rows, _, _ = structure.triangle(k)
+    structure.clear_caches()
+    pattern = structure.block_pattern(g.i, g.j, g.n_poses, k, fixed, "amd")
+    upper = rng.normal(size=(g.n_edges, len(rows))) * 10.0 ** rng.uniform(-3, 3, (g.n_edges, 1))
+    first = pattern.upper_matrix(upper)
+    assert "operator" not in pattern.__dict__  # a structure solved once never builds it
+    second = pattern.upper_matrix(upper)
+    assert "operator" in pattern.__dict__
+    assert np.array_equal(first.data, second.data)
+    assert np.array_equal(first.indices, second.indices)
+    assert np.array_equal(first.indptr, second.indptr)
+    structure.clear_caches()
+
+
+def test_caches_hit_on_the_same_edge_list_and_miss_on_another():
+    from linslam.linear.backend import solve_linear
+    from linslam.linear.config import best_preset
+
+    structure.clear_caches()
+    g, other = noisy_graph(5), noisy_graph(6, chords=20)
+    first = solve_linear(g, best_preset())
+    sizes = (len(structure._ORDERINGS), len(structure._PATTERNS), len(_SYMBOLIC))
+    patterns = list(structure._PATTERNS.values())
+    again = solve_linear(g, best_preset())
+    assert (len(structure._ORDERINGS), len(structure._PATTERNS), len(_SYMBOLIC)) == sizes
+    assert all(a is b for a, b in zip(patterns, structure._PATTERNS.values(), strict=True))
+    assert np.array_equal(first.poses, again.poses)
+    solve_linear(other, best_preset())
+    assert len(structure._ORDERINGS) == 2 * sizes[0]
+    assert len(structure._PATTERNS) == 2 * sizes[1]
+    structure.clear_caches()

@@ -1,0 +1,41 @@
+"""BLAS threads for one solve of the linear back-end, chosen by the problem size.
+
+Solver plumbing (beyond the paper). The back-end's BLAS calls do dense work only inside
+CHOLMOD's supernodal factorization, which `sparse_solve.factorize` uses for systems of more
+than `SUPERNODAL_ABOVE` unknowns; below that every BLAS call is small (simplicial LDL^T, batched
+2k x 2k blocks) and extra threads only add their wake-up and spinning to each call. So "auto"
+(`blas_threads=None`) takes one thread while the largest system is simplicial and the process's
+usable cores above it, and the count is set with threadpoolctl for the solve, never inherited
+from the environment; an integer fixes it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from threadpoolctl import threadpool_limits
+
+from linslam.linear.sparse_solve import SUPERNODAL_ABOVE
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the platform has one)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
+
+
+def choose_blas_threads(largest_system: int, requested: int | None = None) -> int:
+    """BLAS threads for a solve whose largest sparse system has `largest_system` unknowns:
+    `requested` when given, else 1 up to `SUPERNODAL_ABOVE` unknowns, `usable_cores()` above."""
+    if requested is not None:
+        return requested
+    return 1 if largest_system <= SUPERNODAL_ABOVE else usable_cores()
+
+
+@contextmanager
+def blas_threads(count: int) -> Iterator[None]:
+    """Limit the BLAS libraries loaded in the process to `count` threads inside the block."""
+    with threadpool_limits(limits=count, user_api="blas"):
+        yield

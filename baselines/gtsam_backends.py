@@ -15,6 +15,9 @@ robust one reports `rejected_edges`.
 - `lago+lm`: LM from LAGO's estimate (`LMConfig(initial="lago")`)
 - `fastsync`: GTSAM's FAST-Sync chordal initialiser, isotropic noise (`FastSyncConfig`)
 - `linear+lm`: LM from the linear back-end's estimate (`LMConfig(initial="linear")`)
+- `shonan`: GTSAM's certifiable Shonan rotation averaging, then positions by linear least
+  squares given the rotations (`ShonanConfig`; refuses graphs above `max_poses`)
+- `shonan+lm`: LM from Shonan's estimate (`LMConfig(initial="shonan")`)
 
 Every solve is `solve(graph, config, initial=None)`: the iterative ones start from `initial`
 (poses or an `Estimate`) when given, else from `config.initial`; LAGO and FAST-Sync are direct
@@ -42,6 +45,7 @@ from baselines.gtsam_robust import (
     solve_lm_huber,
 )
 from baselines.lago import LagoConfig, solve_lago
+from baselines.shonan import ShonanConfig, solve_shonan
 from linslam.methods import named, register
 
 register(
@@ -102,5 +106,18 @@ register(
     named(solve_lm, "linear+lm"),
     lambda: LMConfig(initial="linear"),
     "GTSAM LM from the linear back-end's estimate",
+    removal=True,
+)
+register(
+    "shonan",
+    solve_shonan,
+    ShonanConfig,
+    "GTSAM Shonan certifiable rotation averaging, then positions given the rotations",
+)
+register(
+    "shonan+lm",
+    named(solve_lm, "shonan+lm"),
+    lambda: LMConfig(initial="shonan"),
+    "GTSAM LM from Shonan's estimate",
     removal=True,
 )

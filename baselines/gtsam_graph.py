@@ -129,15 +129,22 @@ def full_models(information: FloatArray, robust: Any | None = None) -> list[Any]
     return models
 
 
-def diagonal_sigmas(information: FloatArray) -> FloatArray:
-    """Per-edge sigmas (x, y, theta) that keep the diagonal of the covariance, shape (m, 3).
+def diagonal_sigmas(information: FloatArray, rule: str = "marginal") -> FloatArray:
+    """Per-edge diagonal sigmas (x, y, theta) of full information matrices, shape (m, 3).
 
-    sigma_k = sqrt((I^-1)_kk): each component's marginal standard deviation; the correlations
-    are dropped. (Keeping the diagonal of the information instead would give the conditional
-    standard deviations, which are smaller and overstate the certainty.)
+    `marginal`: sigma_k = sqrt((I^-1)_kk), each component's marginal standard deviation (the
+    other components unknown): the diagonal of the covariance is kept. `conditional`:
+    sigma_k = 1/sqrt(I_kk), each component's standard deviation were the others known: the
+    diagonal of the information is kept, which is smaller when components are correlated and so
+    weights the edge more. Either way the correlations are dropped; without correlations the
+    two agree.
     """
-    cov = np.linalg.inv(information)
-    return np.sqrt(np.diagonal(cov, axis1=1, axis2=2)).copy()
+    if rule == "marginal":
+        cov = np.linalg.inv(information)
+        return np.sqrt(np.diagonal(cov, axis1=1, axis2=2)).copy()
+    if rule == "conditional":
+        return np.asarray(1.0 / np.sqrt(np.diagonal(information, axis1=1, axis2=2)))
+    raise ValueError(f"unknown diagonalisation {rule!r}")
 
 
 def diagonal_models(sigmas: FloatArray) -> list[Any]:

@@ -61,11 +61,12 @@ LinearSolver = Literal[
 ]
 Verbosity = Literal["SILENT", "TERMINATION", "ERROR", "VALUES", "DELTA", "LINEAR"]
 InitialGuess = Literal[
-    "spanning-tree", "file", "lago", "fastsync", "linear", "linear-paper", "linear-best"
+    "spanning-tree", "odometry", "file", "lago", "lago-conditional", "fastsync", "shonan",
+    "linear", "linear-paper", "linear-best"
 ]
 
 #: initial guesses that are constructions (setup) rather than solvers (solve)
-_CHEAP_INITIAL = ("spanning-tree", "file", "argument")
+_CHEAP_INITIAL = ("spanning-tree", "odometry", "file", "argument")
 
 
 @dataclass(frozen=True)
@@ -89,10 +90,12 @@ class GtsamConfig:
     prior_sigma: float = 1e-6
     """Sigma (m and rad) of the prior that holds graph.anchor at its initial-guess pose."""
     initial: InitialGuess = "spanning-tree"
-    """Initial guess: spanning-tree (compose along the MST preferring odometry), file (the
-    graph's vertex poses), lago, fastsync (their default configs), linear (the linear
-    back-end, `linear-best` if registered else `linear`), or linear-paper / linear-best (that
-    preset by name). An `initial` argument overrides it."""
+    """Initial guess: spanning-tree (compose along the MST preferring odometry), odometry
+    (compose along the odometry edges alone; fails when their chain breaks), file (the graph's
+    vertex poses), lago, fastsync, shonan (their default configs), lago-conditional (LAGO with
+    `diagonal=conditional`), linear (the linear back-end, `linear-best` if registered else
+    `linear`), or linear-paper / linear-best (that preset by name). An `initial` argument
+    overrides it."""
     use_gps: bool = True
     """Add the graph's planar GPS fixes as PoseTranslationPrior2D factors."""
 
@@ -163,16 +166,31 @@ def initial_poses(
                 "use initial=spanning-tree"
             )
         return graph.initial, which, {}
-    if which == "lago":
+    if which == "odometry":
+        from linslam.optimum import odometry_guess
+
+        try:
+            return odometry_guess(graph), which, {}
+        except SolverError as err:
+            raise SolverInputError(f"initial=odometry: {err}; use initial=spanning-tree") from err
+    if which in ("lago", "lago-conditional"):
         from baselines.lago import LagoConfig, lago_poses
 
-        poses, diag = lago_poses(graph, LagoConfig())
+        lago = LagoConfig(diagonal="conditional") if which == "lago-conditional" else LagoConfig()
+        poses, diag = lago_poses(graph, lago)
         return poses, which, {f"initial_{k}": v for k, v in diag.items()}
     if which == "fastsync":
         from baselines.fastsync import FastSyncConfig, fastsync_poses
 
         poses, diag = fastsync_poses(graph, FastSyncConfig())
         return poses, which, {f"initial_{k}": v for k, v in diag.items()}
+    if which == "shonan":
+        from linslam.methods import get_method  # at solve time: back-ends never import each other
+
+        shonan = get_method("shonan")
+        est = shonan.solve(graph, shonan.config())
+        diag = {f"initial_{k}": v for k, v in est.diagnostics.items()}
+        return est.poses, which, diag
     if which in ("linear", "linear-paper", "linear-best"):
         from linslam.methods import get_method  # at solve time: back-ends never import each other
 

@@ -1,11 +1,17 @@
 """LAGO (`gtsam.lago.initialize`): linear orientation estimation, then a linear position solve.
 
 GTSAM's LAGO (Carlone et al.) reads only the diagonal of each edge's noise model and throws on
-anything else, so every edge is given **diagonal** sigmas that keep the diagonal of its
-covariance: sigma_k = sqrt((I^-1)_kk), the marginal standard deviation of each component; the
-correlations are dropped. When some information matrix has off-diagonal terms a
-`LagoNoiseWarning` is issued once per solve (with a fixed text, so Python's default filter shows
-it once per process); `diagnostics` count the edges affected and the largest correlation dropped.
+anything else, so every edge is given **diagonal** sigmas (`diagonal`, see
+`gtsam_graph.diagonal_sigmas`): `marginal` keeps the diagonal of the covariance,
+sigma_k = sqrt((I^-1)_kk), each component's standard deviation with the others unknown;
+`conditional` keeps the diagonal of the information, sigma_k = 1/sqrt(I_kk), each component's
+standard deviation with the others known. LAGO weights its orientation step by the rotation
+sigmas and its position step by the translation sigmas, so with correlated information the two
+choices weight the edges differently and give different estimates; neither is LAGO's own (it
+assumes diagonal noise), so both are offered and the config says which was used. When some
+information matrix has off-diagonal terms a `LagoNoiseWarning` is issued once per solve (with a
+fixed text, so Python's default filter shows it once per process); `diagnostics` count the
+edges affected and the largest correlation dropped.
 
 LAGO's orientation step needs a spanning tree. Its default (`useOdometricPath=True`) takes the
 chain of edges (k, k+1) as the tree, with the prior on the smallest key as root, and fails with
@@ -48,10 +54,12 @@ class LagoNoiseWarning(UserWarning):
     """Full information matrices were reduced to diagonal noise models for LAGO."""
 
 
-_DIAGONAL_MESSAGE = (
-    "LAGO needs diagonal noise models: the edges' correlations were dropped, keeping the "
-    "diagonal of each covariance (sigma_k = sqrt((I^-1)_kk))"
-)
+_DIAGONAL_MESSAGE = {
+    "marginal": "LAGO needs diagonal noise models: the edges' correlations were dropped, "
+    "keeping the diagonal of each covariance (sigma_k = sqrt((I^-1)_kk))",
+    "conditional": "LAGO needs diagonal noise models: the edges' correlations were dropped, "
+    "keeping the diagonal of each information matrix (sigma_k = 1/sqrt(I_kk))",
+}
 
 
 @dataclass(frozen=True)
@@ -64,6 +72,10 @@ class LagoConfig:
     anchor is pose 0, else mst; mst also when the odometric path throws)."""
     prior_sigma: float = 1e-6
     """Sigma (m and rad) of the prior on the anchor pose."""
+    diagonal: Literal["marginal", "conditional"] = "marginal"
+    """How a full information matrix becomes LAGO's diagonal noise: marginal (keep the
+    covariance's diagonal, sigma_k = sqrt((I^-1)_kk)) or conditional (keep the information's
+    diagonal, sigma_k = 1/sqrt(I_kk)); equal when the information has no correlations."""
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("prior_sigma",))
@@ -86,13 +98,13 @@ def anchor_pose(graph: PoseGraph) -> FloatArray:
     return np.zeros(3)
 
 
-def _warn_if_correlated(information: FloatArray) -> dict[str, Any]:
+def _warn_if_correlated(information: FloatArray, rule: str) -> dict[str, Any]:
     d = np.sqrt(np.diagonal(information, axis1=1, axis2=2))
     corr = np.abs(information) / (d[:, :, None] * d[:, None, :])
     off = corr * (1.0 - np.eye(3))
     affected = int((off.reshape(len(off), 9).max(axis=1, initial=0.0) > 0).sum())
     if affected:
-        warnings.warn(_DIAGONAL_MESSAGE, LagoNoiseWarning, stacklevel=3)
+        warnings.warn(_DIAGONAL_MESSAGE[rule], LagoNoiseWarning, stacklevel=3)
     return {
         "diagonalised_edges": affected,
         "max_dropped_correlation": float(off.max(initial=0.0)),
@@ -103,9 +115,10 @@ def lago_poses(graph: PoseGraph, config: LagoConfig) -> tuple[FloatArray, dict[s
     """LAGO's poses (n, 3) and diagnostics (tree used, fallback, diagonalisation, timings)."""
     require_connected(graph, "lago")
     t0 = time.perf_counter()
-    diag = _warn_if_correlated(graph.information)
+    diag = _warn_if_correlated(graph.information, config.diagonal)
     prior = AnchorPrior(graph.anchor, anchor_pose(graph), config.prior_sigma)
-    fg, _ = build_factor_graph(graph, diagonal_models(diagonal_sigmas(graph.information)), prior)
+    sigmas = diagonal_sigmas(graph.information, config.diagonal)
+    fg, _ = build_factor_graph(graph, diagonal_models(sigmas), prior)
     t1 = time.perf_counter()
     missing = missing_odometry(graph)
     chain_ok = len(missing) == 0 and graph.anchor == 0
@@ -139,7 +152,7 @@ def lago_poses(graph: PoseGraph, config: LagoConfig) -> tuple[FloatArray, dict[s
         except (IndexError, RuntimeError) as err2:
             raise SolverError(f"lago (mst tree) failed: {' '.join(str(err2).split())}") from err2
     t2 = time.perf_counter()
-    diag.update(lago_tree=tree, build_s=t1 - t0, lago_s=t2 - t1)
+    diag.update(lago_tree=tree, lago_diagonal=config.diagonal, build_s=t1 - t0, lago_s=t2 - t1)
     if graph.gps is not None and len(graph.gps):
         diag["gps_ignored"] = len(graph.gps)
     return poses_from_values(values, graph.n_poses), diag

@@ -4,7 +4,8 @@
 guess: on some graphs LM from the spanning tree stops in a poor local minimum. Here GTSAM
 Levenberg-Marquardt (the registered `gtsam-lm`, tight tolerances) runs from every start of
 `OptimumConfig.starts` - constructions (`spanning-tree`, `odometry`, `bfs-tree`) and the
-estimates of registered back-ends (`lago`, `fastsync`, `linear-best`, `linear-paper`, ...) -
+estimates of registered back-ends (`lago`, `fastsync`, `shonan` up to its size limit,
+`linear-best`, `linear-paper`, ...) -
 and the lowest final edge cost (`linslam.cost.graph_cost`) is f*. Every start's final cost,
 its ATE against the winner (SE(2)-aligned) and any error are recorded; a start that fails is
 recorded, not fatal, and only when every start fails is it a `SolverError`.
@@ -69,7 +70,7 @@ CONSTRUCTED_STARTS = ("spanning-tree", "odometry", "bfs-tree")
 CACHE_FORMAT = 2
 #: modules whose source decides the optimum (objective, starts, LM): `code_version` hashes them
 OPTIMUM_MODULES = ("linslam.optimum", "linslam.cost", "linslam.spanning",
-                   "baselines.gtsam_graph", "baselines.gtsam_optim")
+                   "baselines.gtsam_graph", "baselines.gtsam_optim", "baselines.shonan")
 #: an estimate whose cost is below f* by more than this fraction of f* is not round-off:
 #: the cached f* is not the best-known optimum
 BELOW_OPTIMUM_TOLERANCE = 1e-9
@@ -97,6 +98,7 @@ class OptimumConfig:
         "bfs-tree",
         "lago",
         "fastsync",
+        "shonan",
         "linear-best",
         "linear-paper",
     )
@@ -105,8 +107,10 @@ class OptimumConfig:
     composition of the odometry edges alone (fails when the odometry chain breaks), `bfs-tree`
     the composition along a breadth-first tree from the anchor (fewest edges to every pose, so
     loop closures shortcut the drift of long chains; beyond the issue, added because it reaches
-    the best minimum on generated graphs where the spanning tree does not); any other name is a
-    registered method (default config) whose estimate is the start."""
+    the best minimum on generated graphs where the spanning tree does not); `shonan` is
+    certifiable rotation averaging (the field's answer to bad starts), which refuses graphs above
+    its `max_poses` (a time budget): there it is a failed start, recorded in `start_errors`;
+    any other name is a registered method (default config) whose estimate is the start."""
     relative_error_tol: float = 1e-10
     """LM stops when the cost decreases by less than this fraction."""
     absolute_error_tol: float = 1e-10

@@ -203,3 +203,23 @@ def test_gps_priors_need_planar_positions():
     priors = gps_priors(graph.replace(gps=planar))
     assert priors is not None and priors.xy.shape == (k, 2)
     assert gps_priors(graph) is None
+
+
+def test_conditional_and_marginal_sigmas_on_a_known_matrix():
+    # x and y correlated (block [[2, 1], [1, 2]], inverse [[2, -1], [-1, 2]] / 3), theta alone
+    info = np.array([[[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 4.0]]])
+    np.testing.assert_allclose(
+        diagonal_sigmas(info, "marginal"), [[np.sqrt(2 / 3), np.sqrt(2 / 3), 0.5]], rtol=1e-15
+    )
+    np.testing.assert_allclose(
+        diagonal_sigmas(info, "conditional"), [[np.sqrt(0.5), np.sqrt(0.5), 0.5]], rtol=1e-15
+    )
+    np.testing.assert_array_equal(diagonal_sigmas(info), diagonal_sigmas(info, "marginal"))
+    # without correlations the two agree; with them the conditional sigma is never larger
+    diag = np.diag([4.0, 9.0, 100.0])[None]
+    np.testing.assert_allclose(diagonal_sigmas(diag, "conditional"),
+                               diagonal_sigmas(diag, "marginal"), rtol=1e-15)
+    many = random_information(50, seed=9)
+    assert np.all(diagonal_sigmas(many, "conditional") <= diagonal_sigmas(many) * (1 + 1e-12))
+    with pytest.raises(ValueError, match="diagonalisation"):
+        diagonal_sigmas(info, "trace")

@@ -258,3 +258,40 @@ def test_one_gps_fix_keeps_the_anchor_prior():
     assert est.diagnostics["anchor_prior"] and est.diagnostics["gps_factors"] == 1
     np.testing.assert_allclose(est.poses[4, :2], truth[4, :2], atol=1e-6)
     assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "start",
+    ["spanning-tree", "odometry", "lago", "lago-conditional", "fastsync", "shonan", "linear-best"],
+)
+def test_every_start_reaches_lms_optimum_on_an_easy_graph(start):
+    import warnings
+
+    graph = noisy_graph(n=14, n_loops=8, seed=5, sigma=0.03)
+    reference = solve_lm(graph, LMConfig(**TIGHT))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # LAGO's diagonalisation caveat
+        est = solve_lm(graph, LMConfig(initial=start, **TIGHT))
+    assert est.diagnostics["initial"] == start
+    assert est.cost == pytest.approx(reference.cost, rel=1e-8)
+
+
+def test_the_default_start_is_the_spanning_tree_bit_for_bit():
+    from linslam.spanning import spanning_tree_guess
+
+    graph = noisy_graph(n=14, n_loops=8, seed=6)
+    default = solve_lm(graph)
+    assert LMConfig().initial == "spanning-tree"
+    np.testing.assert_array_equal(default.poses, solve_lm(graph, LMConfig()).poses)
+    given = solve_lm(graph, initial=spanning_tree_guess(graph))
+    np.testing.assert_array_equal(default.poses, given.poses)
+
+
+def test_the_odometry_start_needs_an_unbroken_chain():
+    from linslam.errors import SolverInputError
+
+    truth = random_truth(8, seed=1)
+    pairs = np.array([[0, 1], [1, 2], [2, 3], [4, 5], [5, 6], [6, 7], [1, 5], [3, 4 + 3]])
+    graph = make_graph(truth, pairs, seed=1)
+    with pytest.raises(SolverInputError, match="initial=odometry"):
+        solve_lm(graph, LMConfig(initial="odometry"))

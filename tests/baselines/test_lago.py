@@ -140,3 +140,52 @@ def test_disconnected_graph_is_refused():
     graph = make_graph(truth, np.array([[0, 1], [1, 2], [3, 4], [4, 5]]))
     with pytest.raises(SolverError, match="disconnected"):
         solve_lago(graph)
+
+
+@pytest.mark.parametrize("diagonal", ["marginal", "conditional"])
+def test_each_diagonalisation_recovers_noise_free_data_exactly(diagonal):
+    truth = random_truth(20, seed=4)
+    graph = make_graph(truth, chain_with_loops(20, 10, seed=4), seed=4)  # correlated information
+    with pytest.warns(LagoNoiseWarning, match="covariance" if diagonal == "marginal" else
+                      "information matrix"):
+        est = solve_lago(graph, LagoConfig(diagonal=diagonal))
+    assert pose_diff(relative_to_first(est.poses), relative_to_first(truth)) < 1e-6
+    assert est.diagnostics["lago_diagonal"] == diagonal
+    assert est.config["diagonal"] == diagonal
+
+
+def test_diagonalisations_agree_without_correlations_and_differ_with_them():
+    truth = random_truth(16, seed=6)
+    pairs = chain_with_loops(16, 8, seed=6)
+    noise = np.random.default_rng(6).normal(0, 0.05, (len(pairs), 3))
+    plain = make_graph(truth, pairs, random_information(len(pairs), 6, correlated=False), noise)
+    a = solve_lago(plain, LagoConfig(diagonal="marginal")).poses
+    b = solve_lago(plain, LagoConfig(diagonal="conditional")).poses
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    correlated = make_graph(truth, pairs, random_information(len(pairs), 6), noise)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LagoNoiseWarning)
+        c = solve_lago(correlated, LagoConfig(diagonal="marginal")).poses
+        d = solve_lago(correlated, LagoConfig(diagonal="conditional")).poses
+        # a global scale of the information changes neither (weights are relative; only the
+        # anchor prior's fixed sigma is not scaled, so scale down, keeping it the tighter)
+        scaled = correlated.replace(information=correlated.information * 1e-2)
+        d_scaled = solve_lago(scaled, LagoConfig(diagonal="conditional")).poses
+    assert pose_diff(c, d) > 1e-6
+    assert pose_diff(relative_to_first(d_scaled), relative_to_first(d)) < 1e-5
+
+
+def test_default_diagonalisation_is_marginal():
+    assert LagoConfig().diagonal == "marginal"
+    graph = noisy_graph_for_lago()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LagoNoiseWarning)
+        np.testing.assert_array_equal(
+            solve_lago(graph).poses, solve_lago(graph, LagoConfig(diagonal="marginal")).poses
+        )
+
+
+def noisy_graph_for_lago():
+    from tests.baselines.test_gtsam_graph import noisy_graph
+
+    return noisy_graph(n=14, n_loops=6, seed=8)

@@ -45,7 +45,7 @@ def test_removal_methods_take_the_outlier_keys_first():
     accepts = {name for name, m in available_methods().items() if m.removal}
     assert accepts == {"linear", "linear-paper", "linear-best", "gtsam-lm", "gtsam-gnc",
                        "gtsam-lm-huber", "gtsam-lm-cauchy", "gtsam-lm-dcs", "lago+lm",
-                       "linear+lm"}
+                       "linear+lm", "shonan+lm"}
     config = get_method("gtsam-lm").config({"outlier_removal": "true", "max_iterations": "5"})
     assert isinstance(config, WithRemoval)
     keys = list(to_dict(config))

@@ -328,3 +328,22 @@ def test_estimate_at_or_above_f_star_changes_nothing(small_graph, tmp_path):
     worse = best_known_optimum(small_graph, CHEAP, cache_dir=False,
                                estimate=good.poses + 0.1, warn=messages.append)
     assert messages == [] and same.from_cache and "estimate" not in worse.start_costs
+
+
+def test_shonan_is_a_default_start_and_a_refused_one_is_recorded(small_graph, monkeypatch):
+    import dataclasses
+
+    from baselines.shonan import ShonanConfig
+    from linslam import methods
+
+    assert "shonan" in OptimumConfig().starts
+    cfg = OptimumConfig(starts=("spanning-tree", "shonan"))
+    opt = best_known_optimum(small_graph, cfg, cache_dir=False)
+    assert opt.start_costs["shonan"] == pytest.approx(opt.f_star, rel=1e-9)
+    shonan = get_method("shonan")
+    limited = dataclasses.replace(shonan, default_config=lambda: ShonanConfig(max_poses=10))
+    monkeypatch.setitem(methods._REGISTRY, "shonan", limited)
+    opt = best_known_optimum(small_graph, cfg, cache_dir=False)
+    assert "shonan" not in opt.start_costs
+    assert "max_poses=10" in opt.start_errors["shonan"]
+    assert opt.start == "spanning-tree"

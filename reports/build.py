@@ -19,10 +19,11 @@ from typing import Any
 from experiments.results import stale_results
 from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
-from reports.claims import Claim
+from reports.claims import LEVELS, claims_json, interval_text
 from reports.data import MAX_LISTED, Results, load_results, one_line, safe_name
 from reports.html import markdown_to_html
 from reports.sections import Context, Section, build_section, report_order
+from reports.stats import CONFIDENCE
 from reports.tables import Statistic, md_cell
 
 
@@ -104,15 +105,50 @@ def damaged_block(results: Results) -> str | None:
     return "\n".join(lines)
 
 
-def claims_table(claims: list[Claim]) -> str:
-    lines = ["| claim | hypothesis | verdict | evidence | figures |", "|---|---|---|---|---|"]
-    for c in claims:
-        figs = ", ".join(f"[{Path(f).stem}]({f})" for f in c.figures) or "—"
-        cells = (md_cell(c.key), md_cell(c.hypothesis), f"**{md_cell(c.verdict)}**",
-                 md_cell(c.evidence), figs)
+SMOKE_TEST = ("Quick variant: a smoke test, not evidence (few seeds and small graphs; the "
+              "verdicts only show that the pipeline runs).")
+
+
+def _level_cells(level: dict[str, Any]) -> list[str]:
+    n = str(level["n_pairs"]) if level["verdict"] != "no data" else "—"
+    return [f"**{md_cell(level['verdict'])}**", n,
+            md_cell(interval_text(level["statistic"], level["ci_low"], level["ci_high"])
+                    + (f" vs {level['threshold']:.3g}" if level["threshold"] is not None
+                       and level["verdict"] != "no data" else ""))]
+
+
+def _survives(level: dict[str, Any]) -> str:
+    return {True: "yes", False: "no", None: "—"}[level["survives_leave_one_out"]]
+
+
+def claims_table(data: dict[str, dict[str, Any]]) -> str:
+    """The claims table, rendered from `claims.json`'s data (`reports.claims.claims_json`)."""
+    names = list(LEVELS)
+    head = ["claim", "hypothesis"]
+    for name in names:
+        head += [f"{name} ({LEVELS[name]})", "n", f"statistic [{CONFIDENCE:.0%} CI] vs threshold"]
+    head += ["survives leave-one-seed-out (" + " / ".join(names) + ")", "figures"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, claim in data.items():
+        cells = [md_cell(key), md_cell(claim["hypothesis"])]
+        for name in names:
+            cells += _level_cells(claim[name])
+        cells.append(" / ".join(_survives(claim[name]) for name in names))
+        cells.append(", ".join(f"[{Path(f).stem}]({f})" for f in claim["figures"]) or "—")
         lines.append("| " + " | ".join(cells) + " |")
-    rules = "\n".join(f"- **{c.key}**: {c.rule}" for c in claims)
-    return "\n".join(lines) + "\n\nRules (applied to the tables below):\n\n" + rules
+    quick = any(c.get("variant") == "quick" for c in data.values())
+    caption = ((f"**{SMOKE_TEST}** " if quick else "")
+               + "Each level: its verdict, the pairs (or trials) n, and the rule's statistic with "
+               f"its {CONFIDENCE:.0%} interval against the threshold; the same data are in "
+               "`claims.json`.")
+    rules = "\n".join(f"- **{key}**: {c['rule']}." for key, c in data.items())
+    notes = "\n".join(
+        f"- **{key}**: " + "; ".join([f"{name}: {c[name]['note']}" for name in names
+                                      if c[name]["note"]] + ([c["evidence"]] if c["evidence"]
+                                                             else []))
+        for key, c in data.items() if c["evidence"] or any(c[n]["note"] for n in names))
+    return (caption + "\n\n" + "\n".join(lines) + "\n\nRules (applied to the tables below):"
+            "\n\n" + rules + ("\n\nNotes:\n\n" + notes if notes else ""))
 
 
 def _no_warning(message: str) -> None:
@@ -165,8 +201,9 @@ def build_report(results_dir: str | Path, report_dir: str | Path,
           "otherwise; figures' error bars are inter-quartile ranges."]
     if refused:
         md.append(skipped_block(refused))
-    if claims:
-        md += ["## Claims", claims_table(claims)]
+    verdicts = claims_json(claims) if claims else {}
+    if verdicts:
+        md += ["## Claims", claims_table(verdicts)]
     for results, sec in sections:
         md.append(f"## {one_line(sec.title)}")
         if results.description:
@@ -186,6 +223,10 @@ def build_report(results_dir: str | Path, report_dir: str | Path,
     with atomic_write(report_html) as fh:
         fh.write(markdown_to_html(text, f"linslam report: {title}"))
     written = [report_md, report_html]
+    if verdicts:
+        with atomic_write(out / "claims.json") as fh:
+            fh.write(json.dumps(verdicts, indent=2, allow_nan=False) + "\n")
+        written.append(out / "claims.json")
     for sub in ("tables", "figures"):
         if (out / sub).is_dir():
             written += sorted((out / sub).iterdir())

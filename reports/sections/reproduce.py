@@ -8,16 +8,26 @@ each name with its builder and its judge. Any other part gets a plain table and 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
 
 from reports import figures
-from reports.claims import Claim, judge_c1, judge_c2, judge_c3, judge_c4, judge_c5, slopes
+from reports.claims import (
+    Claim,
+    claim_block,
+    judge_c1,
+    judge_c2,
+    judge_c3,
+    judge_c4,
+    judge_c5,
+    slopes,
+)
 from reports.data import (
     estimate_graph,
     ok_rows,
+    one_line,
     reference_poses,
     timing_note,
     with_shown_figures,
@@ -65,10 +75,9 @@ def build(ctx: Context, title: str) -> Section:
             claim = known.judge(prows)
             figs = [b.split("](", 1)[1].split(")", 1)[0] for b in sub.blocks[first_figure:]
                     if b.startswith("![")]
-            claim = type(claim)(claim.key, claim.hypothesis, claim.rule, claim.verdict,
-                                claim.evidence, figs)
-            sub.blocks.insert(0, f"**Hypothesis.** {claim.hypothesis}\n\n**Rule.** {claim.rule}"
-                              f"\n\n**Verdict: {claim.verdict}.** {claim.evidence}")
+            claim = replace(claim, figures=figs,
+                            variant=one_line(ctx.results.spec.get("variant", "full")))
+            sub.blocks.insert(0, claim_block(claim))
             sec.claims.append(claim)
         sec.blocks.append(f"### {sub.title}\n\n" + "\n\n".join(sub.blocks))
         sec.figures += sub.figures

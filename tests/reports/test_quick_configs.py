@@ -7,6 +7,7 @@ LaTeX, every figure as PNG and PDF, and report.html renders every table of repor
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -43,7 +44,13 @@ def test_every_quick_config_runs_and_reports(tmp_path, capsys):
     assert "untimed run: times are single in-process calls, not evidence" in text
     verdicts = re.findall(r"^\| (C[1-5]) \| .*? \| \*\*(.+?)\*\* \|", text, flags=re.M)
     assert [k for k, _ in verdicts] == ["C1", "C2", "C3", "C4", "C5"]
-    assert {v for _, v in verdicts} <= {"supported", "not supported", "mixed", "no data"}
+    assert {v for _, v in verdicts} <= {"supported", "not supported", "inconclusive", "no data"}
+    # the table is rendered from claims.json; the quick variant's is labelled a smoke test
+    assert "a smoke test, not evidence" in text
+    data = json.loads((tmp_path / "report" / "claims.json").read_text(encoding="utf-8"))
+    assert list(data) == ["C1", "C2", "C3", "C4", "C5"]
+    assert [v for _, v in verdicts] == [data[k]["paper"]["verdict"] for k in data]
+    assert "policies" in data["C4"]["improved"]
     tables = sorted((tmp_path / "report" / "tables").glob("*.md"))
     assert len(tables) >= 9
     for md in tables:

@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 import numpy as np
 import pandas as pd
 
-from experiments.results import FILE_KEYS, frame_of, read_trial, trial_json
+from experiments.results import FILE_KEYS, frame_of, inside_folder, read_trial, trial_json
 from linslam.errors import InputError
 from linslam.graph import PoseGraph
 from linslam.types import FloatArray
@@ -233,16 +233,12 @@ def _raw_row(file: Path) -> dict[str, Any]:
 
 
 def inside(folder: Path, stored: str) -> Path | None:
-    """The file a row names, when `stored` is a relative path that resolves inside `folder`
-    (symbolic links followed); None for anything else."""
-    if not stored or "\x00" in stored or Path(stored).is_absolute():
-        return None
+    """The file a row names, when `stored` is a relative path that stays inside `folder`
+    (`experiments.results.inside_folder`, links followed); None for anything else."""
     try:
-        base = folder.resolve()
-        target = (folder / stored).resolve()
-    except (OSError, RuntimeError, ValueError):  # a symlink loop, a name the OS refuses
+        return inside_folder(folder, stored, follow=True)
+    except (InputError, OSError, RuntimeError, ValueError):  # a link loop, a name the OS refuses
         return None
-    return target if target.is_relative_to(base) else None
 
 
 def _path_damage(folder: Path, row: dict[str, Any]) -> str | None:

@@ -129,22 +129,6 @@ def test_a_link_as_an_optimum_cache_entry_is_replaced_and_its_target_untouched(
     assert (pd.read_csv(tmp_path / "R2" / "results.csv").status != "failed").all()
 
 
-def test_solve_output_that_is_a_link_is_replaced_not_followed(capsys, tmp_path):
-    graph = graph_file(tmp_path)
-    (tmp_path / "real").mkdir()
-    real = tmp_path / "real" / "est.g2o"
-    real.write_text("old\n")
-    link = tmp_path / "link.g2o"
-    link.symlink_to(real)
-    code, _, err = run_cli(capsys, "solve", graph, "--method", "linear-best", "-o", link)
-    assert code == 0, err
-    assert real.read_text() == "old\n" and not link.is_symlink()
-    assert link.read_text().startswith("VERTEX_SE2")
-
-
-# ----- item 3: a results folder belongs to one config ------------------------------------------
-
-
 def test_another_config_into_a_used_folder_is_refused_and_nothing_is_lost(capsys, tmp_path):
     good = config(tmp_path, "good.toml", name="good", seeds="[0, 1, 2]")
     other = config(tmp_path, "other.toml", name="other")

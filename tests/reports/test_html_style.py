@@ -24,3 +24,15 @@ def test_styles_are_fixed_and_distinct_for_the_main_methods():
             "gtsam-lm-cauchy", "gtsam-lm-dcs"]
     assert len({(REGISTRY[m].color, REGISTRY[m].marker) for m in main}) == len(main)
     assert method_style("some-new-variant") == method_style("some-new-variant")
+
+
+def test_every_label_of_a_reproduce_part_has_its_own_colour_and_marker():
+    from pathlib import Path
+
+    from experiments.spec import load_spec
+
+    config = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "reproduce.toml"
+    for part in load_spec(config).parts:
+        labels = [m.label for m in part.methods]
+        styles = {(method_style(label).color, method_style(label).marker) for label in labels}
+        assert len(styles) == len(labels), (part.name, labels)

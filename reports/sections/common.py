@@ -39,6 +39,19 @@ tables that show it name the figure through `time_column` and `timing_note`)."""
 MEDIAN_MS = Column("time.median_s", "repeat median [ms]", scale=1000.0)
 """The median of a timed trial's repeats after its first call."""
 SOLVE_MS = Column("solve_s", "solve [ms]", scale=1000.0)
+SETUP_MS = Column("time_setup_s", "first call: setup [ms]", scale=1000.0)
+"""`with_time_split`'s setup time of the call TIME_MS shows (header as `time_columns` names it)."""
+SPLIT_SOLVE_MS = Column("time_solve_s", "first call: solve [ms]", scale=1000.0)
+"""`with_time_split`'s solve time of the call TIME_MS shows."""
+MEDIAN_SETUP_MS = Column("time.median_setup_s", "repeat median: setup [ms]", scale=1000.0)
+MEDIAN_SOLVE_MS = Column("time.median_solve_s", "repeat median: solve [ms]", scale=1000.0)
+ATE_SIM2 = Column("ate_rmse_sim2", "Sim(2) ATE [m]")
+"""ATE after a similarity alignment (the scale left free)."""
+RPE_1 = Column("rpe_1", "RPE over 1 step [m]")
+"""RMSE of the translation error of relative motions between consecutive poses."""
+RPE_LONG_STEPS = 10
+"""The longer step of the relative pose error (`linslam.metrics.trajectory_metrics`: rpe_10)."""
+RPE_10 = Column("rpe_10", f"RPE over {RPE_LONG_STEPS} steps [m]")
 SCALE = Column("scale_error", "scale error [-]")
 RSS = Column("memory_mb", "memory [MB]")
 """Peak resident memory of the first call above the process's level just before it
@@ -47,23 +60,60 @@ RSS = Column("memory_mb", "memory [MB]")
 
 def time_column(rows: pd.DataFrame) -> Column:
     """TIME_MS, its header naming the figure: the first call when every row ran the timing
-    protocol, an in-process call otherwise."""
+    protocol, the in-process call when none did, "time" when they mix (`time_columns`)."""
+    return time_columns(rows)[0]
+
+
+def with_time_split(rows: pd.DataFrame) -> pd.DataFrame:
+    """`with_shown_figures(rows)` with the setup and solve parts of the time it shows
+    (`time_setup_s`, `time_solve_s`): the first call's (`time.first_setup_s`,
+    `time.first_solve_s`) in timed trials, else the in-process call's (`setup_s`, `solve_s`)."""
+    out = with_shown_figures(rows)
+
+    def numeric(col: str) -> pd.Series:
+        if col not in out:
+            return pd.Series(np.nan, index=out.index, dtype="float64")
+        return pd.to_numeric(out[col], errors="coerce").astype("float64")
+
+    for part in ("setup", "solve"):
+        out[f"time_{part}_s"] = numeric(f"time.first_{part}_s").fillna(numeric(f"{part}_s"))
+    return out
+
+
+def time_columns(rows: pd.DataFrame) -> list[Column]:
+    """The time columns, setup and solve apart, each header naming its figure: the first call
+    and the median of the repeats when every row ran the timing protocol; otherwise the
+    in-process call (or "time" when timed and untimed trials mix)."""
     if len(rows) and timed_trials(rows).all():
-        return TIME_MS
-    return Column("time_s", "time [ms]", scale=1000.0)
+        return [TIME_MS, SETUP_MS, SPLIT_SOLVE_MS, MEDIAN_MS, MEDIAN_SETUP_MS, MEDIAN_SOLVE_MS]
+    what = "time" if len(rows) and timed_trials(rows).any() else "in-process call"
+    return [Column("time_s", f"{what} [ms]", scale=1000.0),
+            Column("time_setup_s", f"{what}: setup [ms]", scale=1000.0),
+            Column("time_solve_s", f"{what}: solve [ms]", scale=1000.0)]
+
+
+def time_table(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str, caption: str,
+               keys: Sequence[str] = ("graph", "method"), memory: bool = False) -> str:
+    """The time table: total, setup and solve of the call shown (and of the repeats' median
+    in timed trials), and with `memory` the memory rise; columns without data left out."""
+    rows = with_time_split(rows)
+    columns = [*time_columns(rows), *([RSS] if memory else [])]
+    return main_table(ctx, sec, rows, stem, caption, keys, columns)
+
+
 PRECISION = Column("precision", "precision [-]", better="higher")
 RECALL = Column("recall", "recall [-]", better="higher")
 REJECTED = Column("n_rejected", "rejected [edges]", better="none")
 
 #: axis labels (with units) of the parameters a config may sweep
 PARAMETER_LABELS = {
-    "n": "poses n", "noise_t": "translation noise sigma [m]",
+    "n": "map size n [poses]", "noise_t": "translation noise sigma [m]",
     "noise_r": "rotation noise sigma [rad]", "outliers": "outlier ratio [-]",
     "axis_length": "axis length L [m]", "eps_thres": "eps_thres [m]",
     "delta_req": "delta_req [triangles]", "f_max": "f_max [draws]", "p_thres": "p_thres [-]",
-    "gps_every": "poses per GPS fix [-]", "gps_sigma": "GPS sigma [m]",
-    "outlier_iqr_k": "IQR fence k [-]", "outlier_sigma_thres1": "sigma_thres1 [-]",
-    "outlier_sigma_thres2": "sigma_thres2 [-]", "noise_spread": "noise spread s [-]",
+    "gps_every": "poses per GPS fix [poses]", "gps_sigma": "GPS sigma [m]",
+    "outlier_iqr_k": "IQR fence k [-]", "outlier_sigma_thres1": "sigma_thres1 [m, rad]",
+    "outlier_sigma_thres2": "sigma_thres2 [m, rad]", "noise_spread": "noise spread s [-]",
     "gps_bias_sigma": "GPS bias sigma [m]", "gps_tau": "GPS bias time constant [s]",
 }
 
@@ -226,12 +276,64 @@ def trajectory_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,
                 break
         if not estimates:
             continue
-        paths = figures.trajectories(truth, estimates, ctx.figures, ctx.name(f"{stem}-traj"),
-                                     title=f"{graph}, seed {seed}")
         what = "truth" if pd.notna(g.iloc[0].get("truth_file")) else "best-known optimum"
-        add_figure(sec, paths, f"Trajectories on {graph} (seed {seed}): the {what} (grey, "
-                   "labelled truth) and each method's estimate after SE(2) alignment to it")
+        paths = figures.trajectories(
+            truth, estimates, ctx.figures, ctx.name(f"{stem}-traj"),
+            title=f"Estimates against the {what} per method, {graph_title(g)}, seed {seed}",
+            reference_label=what)
+        add_figure(sec, paths, f"Trajectories on {graph} (seed {seed}), one panel per method: "
+                   f"the {what} in grey and the method's estimate after SE(2) alignment to it, "
+                   "coloured by each pose's position error (one colour scale for all panels, "
+                   "up to the 99th percentile of all errors: linear from 0, or logarithmic "
+                   "from the 1st percentile where the errors span two decades)")
         return
+
+
+def graph_title(rows: pd.DataFrame) -> str:
+    """The graph of `rows` for a title: its label and size ("intel, 1,728 poses"); several
+    graphs are counted."""
+    graphs = list(dict.fromkeys(map(str, rows["graph"]))) if "graph" in rows else []
+    if len(graphs) != 1:
+        return f"{len(graphs)} graphs"
+    poses = pd.to_numeric(rows.get("poses"), errors="coerce")
+    sizes = sorted({int(v) for v in poses.dropna()}) if poses is not None else []
+    return f"{graphs[0]}, {sizes[0]:,} poses" if len(sizes) == 1 else graphs[0]
+
+
+def distribution_figure(ctx: Context, sec: Section, rows: pd.DataFrame, column: Column,
+                        stem: str, title: str, caption: str, panels: str | None = "graph"
+                        ) -> None:
+    """Each trial's value of `column` (in the column's unit) per method, a box and a point per
+    trial, one panel per graph (`figures.distributions`); nothing without data."""
+    values = pd.to_numeric(rows.get(column.key), errors="coerce")
+    if values is None or not values.notna().any():
+        return
+    shown = rows.assign(**{column.key: values * column.scale})
+    paths = figures.distributions(shown, column.key, column.title, ctx.figures, ctx.name(stem),
+                                  title=title, panels=panels)
+    n = int(values.notna().sum())
+    add_figure(sec, paths, f"{caption}: each point one trial ({n} in all), the box its "
+               "median and inter-quartile range, whiskers to the furthest trial within 1.5 "
+               "IQR; log axis only where the values span two decades")
+
+
+def precision_recall_figure(ctx: Context, sec: Section, rows: pd.DataFrame, stem: str,
+                            title: str) -> None:
+    """Each trial's (recall, precision) of its rejected edges, when the trials' points differ;
+    when they all coincide a line saying where (the table holds the values)."""
+    ok = ok_rows(rows)
+    if not {"precision", "recall"} <= set(ok.columns) or not ok["recall"].notna().any():
+        return
+    if figures.distinct_points(ok, ("recall", "precision")) >= 2:
+        paths = figures.precision_recall(ok, ctx.figures, ctx.name(stem), title=title)
+        add_figure(sec, paths, "Precision and recall of each trial's rejected edges against "
+                   "the injected outliers, one marker per trial")
+        return
+    point = ok[["recall", "precision"]].apply(pd.to_numeric, errors="coerce").dropna().iloc[0]
+    methods = ", ".join(dict.fromkeys(map(str, ok.loc[ok["recall"].notna(), "method"])))
+    sec.blocks.append(f"Precision and recall of the rejected edges: every trial that removes "
+                      f"edges ({methods}) has recall {point['recall']:.3g} and precision "
+                      f"{point['precision']:.3g} (the table's columns; no figure of one point).")
 
 
 MEMORY_CAPTION = ("peak resident memory of each trial's first call above the process's level "
@@ -246,16 +348,20 @@ def time_and_memory_against_poses(
     slopes) and, where the rows have it, the memory rise against poses; returns the time and
     memory slopes per method. The time caption gets what was timed (`timing_note`)."""
     ok = with_shown_figures(ok)
-    paths, time_slopes = figures.time_vs_poses(ok, "time_s", "time [s]", ctx.figures,
+    what = ("time of the first call" if len(ok) and timed_trials(ok).all()
+            else "time of one in-process call")
+    paths, time_slopes = figures.time_vs_poses(ok, "time_s", f"median {what} [s]", ctx.figures,
                                                ctx.name(f"{stem}time"),
-                                               title=f"{title}time against poses")
+                                               title=f"{title}median {what} against map size")
     add_figure(sec, paths, f"{time_caption} ({timing_note(ok)})")
     memory = pd.to_numeric(ok.get("memory_mb"), errors="coerce")
     if memory is None or not memory.notna().any():
         return time_slopes, {}
-    paths, memory_slopes = figures.time_vs_poses(ok, "memory_mb", "memory above pre-solve [MB]",
+    paths, memory_slopes = figures.time_vs_poses(ok, "memory_mb",
+                                                 "median memory above pre-solve [MB]",
                                                  ctx.figures, ctx.name(f"{stem}memory"),
-                                                 title=f"{title}memory against poses")
+                                                 title=f"{title}median memory rise of the "
+                                                       "first call against map size")
     caption = f"{title}median {MEMORY_CAPTION}" if title else f"Median {MEMORY_CAPTION}"
     add_figure(sec, paths, caption)
     return time_slopes, memory_slopes

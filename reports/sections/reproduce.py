@@ -29,28 +29,37 @@ from reports.data import (
     ok_rows,
     one_line,
     reference_poses,
+    timed_trials,
     timing_note,
-    with_shown_figures,
 )
 from reports.sections.common import (
     ATE,
+    ATE_SIM2,
     F_TRUTH,
-    MEDIAN_MS,
     PRECISION,
     RECALL,
+    REJECTED,
     ROT,
+    RPE_1,
+    RPE_10,
     RSS,
     SCALE,
-    TOTAL_MS,
     Context,
     Section,
     add_figure,
+    distribution_figure,
     failures_block,
+    graph_title,
     main_table,
+    precision_recall_figure,
     time_and_memory_against_poses,
     time_column,
+    time_columns,
+    time_table,
     trajectory_figure,
+    with_time_split,
 )
+from reports.tables import Column
 
 
 def build(ctx: Context, title: str) -> Section:
@@ -85,78 +94,169 @@ def build(ctx: Context, title: str) -> Section:
     return sec
 
 
+def _time_label(rows: pd.DataFrame) -> str:
+    """What the time of `rows` is, for an axis: the first call, or one in-process call."""
+    return ("time of the first call" if len(rows) and timed_trials(rows).all()
+            else "time of one in-process call")
+
+
 def _c1(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
-    rows = with_shown_figures(rows)
+    rows = with_time_split(rows)
     note = timing_note(rows)
-    main_table(ctx, sec, rows, "c1", f"C1: accuracy against the truth and time (setup + solve; "
-               f"{note}).", columns=(ATE, ROT, F_TRUTH, time_column(rows), MEDIAN_MS))
+    main_table(ctx, sec, rows, "c1", f"C1: accuracy against the truth, and the time of the call "
+               f"that gave it (setup + solve; {note}).",
+               columns=(ATE, ATE_SIM2, RPE_1, ROT, F_TRUTH, time_column(rows)))
+    time_table(ctx, sec, rows, "c1-time", f"C1: time per graph and method, setup and solve "
+               f"apart ({note}).")
     ok = ok_rows(rows)
-    graphs = list(dict.fromkeys(ok["graph"]))
-    methods = list(dict.fromkeys(ok["method"]))
-    for col, label, stem, caption in (
-            ("time_s", f"{time_column(rows).title.replace('[ms]', '[s]')} (median)", "c1-time",
-             f" ({note})"),
-            ("ate_rmse", "ATE against truth [m] (median)", "c1-ate", "")):
-        table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
-        paths = figures.grouped_bars(table, graphs, methods, label, ctx.figures, ctx.name(stem),
-                                     title="C1")
-        add_figure(sec, paths, f"C1: {label} per graph and method{caption}")
+    what = _time_label(ok)
+    time_ms = Column("time_s", f"{what} [ms]", scale=1000.0)
+    for graph, g in ok.groupby("graph", sort=False):
+        where = graph_title(g)
+        distribution_figure(ctx, sec, g, time_ms, f"c1-time-{graph}",
+                            f"{what.capitalize()} per method, {where}",
+                            f"{what.capitalize()} (setup + solve) per method on {graph} "
+                            f"({note})", panels=None)
+        distribution_figure(ctx, sec, g, Column("ate_rmse", "ATE against the truth [m]"),
+                            f"c1-ate-{graph}", f"ATE against the truth per method, {where}",
+                            f"ATE against the truth per method on {graph}", panels=None)
     trajectory_figure(ctx, sec, rows, "c1")
 
 
 def _c2(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
-    rows = with_shown_figures(rows)
-    main_table(ctx, sec, rows, "c2", f"C2: time ({timing_note(rows)}) and memory (peak resident "
-               "memory of the first call above the process's level just before it; timed "
-               "trials only) against poses.",
-               keys=("poses", "method"), columns=(time_column(rows), MEDIAN_MS, RSS, ATE))
+    rows = with_time_split(rows)
+    main_table(ctx, sec, rows, "c2", f"C2: time ({timing_note(rows)}), setup and solve apart, "
+               "and memory (peak resident memory of the first call above the process's level "
+               "just before it; timed trials only) against poses.",
+               keys=("poses", "method"), columns=(*time_columns(rows), RSS, ATE))
     ok = ok_rows(rows)
-    time_and_memory_against_poses(ctx, sec, ok, "c2-", "C2: ", "C2: median time against "
-                                  "poses (log-log), least-squares slope per method in the legend")
+    bases = ", ".join(dict.fromkeys(map(str, ok["graph_base"])))
+    time_and_memory_against_poses(ctx, sec, ok, "c2-", f"{bases}: ",
+                                  f"Median {_time_label(ok)} against poses (log-log), "
+                                  "least-squares slope per method in the legend")
     s = slopes(ok, "time_s")
     sec.blocks.append("Time slopes: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()
                                                    if np.isfinite(v)) + ".")
 
 
 def _c3(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
-    main_table(ctx, sec, rows, "c3", "C3: ATE against the truth with and without GPS.",
-               columns=(ATE, ROT, TOTAL_MS))
+    rows = with_time_split(rows)
+    main_table(ctx, sec, rows, "c3", "C3: accuracy against the truth with and without GPS.",
+               columns=(ATE, ATE_SIM2, RPE_1, RPE_10, ROT))
+    time_table(ctx, sec, rows, "c3-time", f"C3: time per graph and method, setup and solve "
+               f"apart ({timing_note(rows)}).")
     ok = ok_rows(rows)
+    distribution_figure(ctx, sec, ok, Column("ate_rmse", "ATE against the truth [m]"),
+                        "c3-ate-seeds", f"ATE against the truth per method, "
+                        f"{graph_title(ok)}", "ATE against the truth per method and graph")
     if "poses" in ok and ok["poses"].nunique() > 1:
-        paths = figures.metric_vs_parameter(ok, "poses", "ate_rmse", "method", "poses n",
-                                            "ATE [m]", ctx.figures, ctx.name("c3-ate"),
-                                            title="C3", logx=True, logy=True)
-        add_figure(sec, paths, "C3: ATE against map size, median and IQR over seeds")
+        paths = figures.metric_vs_parameter(ok, "poses", "ate_rmse", "method",
+                                            "map size n [poses]", "ATE against the truth [m]",
+                                            ctx.figures, ctx.name("c3-ate"),
+                                            title="ATE against map size per method",
+                                            logx=True, logy=True)
+        add_figure(sec, paths, "ATE against map size, median and inter-quartile range over "
+                   "seeds")
     trajectory_figure(ctx, sec, rows, "c3")
 
 
 def _c4(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
+    rows = with_time_split(rows)
     main_table(ctx, sec, rows, "c4", "C4: ATE and rejections with and without outlier removal.",
-               columns=(ATE, PRECISION, RECALL, TOTAL_MS))
+               columns=(ATE, ATE_SIM2, REJECTED, PRECISION, RECALL))
+    time_table(ctx, sec, rows, "c4-time", f"C4: time per graph and method, setup and solve "
+               f"apart ({timing_note(rows)}).")
     ok = ok_rows(rows)
     if "graph.outliers" in ok:
         data = ok.assign(ratio=pd.to_numeric(ok["graph.outliers"], errors="coerce"))
-        paths = figures.metric_vs_parameter(data, "ratio", "ate_rmse", "method",
-                                            "outlier ratio [-]", "ATE [m]", ctx.figures,
-                                            ctx.name("c4-ate"), title="C4", logy=True)
-        add_figure(sec, paths, "C4: ATE against the outlier ratio, median and IQR over seeds")
-    if {"precision", "recall"} <= set(ok.columns) and ok["recall"].notna().any():
-        paths = figures.precision_recall(ok, ctx.figures, ctx.name("c4-pr"), title="C4")
-        add_figure(sec, paths, "C4: precision and recall of each trial's rejected edges")
+        single = data["ratio"].nunique() == 1
+        paths = figures.metric_vs_parameter(
+            data, "ratio", "ate_rmse", "method", "outlier ratio [-]",
+            "ATE against the truth [m]", ctx.figures, ctx.name("c4-ate"),
+            title="ATE against the truth per method" if single else
+            "ATE against the outlier ratio per method",
+            logy=True)
+        add_figure(sec, paths, "ATE against the truth per method at the one outlier ratio run "
+                   "(each point a trial, box: median and inter-quartile range)" if single else
+                   "ATE against the outlier ratio, median and inter-quartile range over seeds")
+    precision_recall_figure(ctx, sec, ok, "c4-pr", "Precision and recall of the rejected edges")
 
 
 def _c5(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
     main_table(ctx, sec, rows, "c5", "C5: Sim(2) scale error |s - 1| of the estimate.",
-               columns=(SCALE, ATE))
-    curves = scale_by_distance(ctx, rows)
-    if curves:
-        paths = figures.binned_curves(curves, "graph distance from the anchor [edges]",
-                                      "median |d_est / d_truth - 1| [-]", ctx.figures,
-                                      ctx.name("c5-scale-distance"), title="C5", logy=True)
-        add_figure(sec, paths, "C5: scale error against graph distance (hops) from the anchor: "
-                   "per pose |(distance to the anchor in the estimate) / (in the truth) - 1|, "
-                   "median per distance bin over all graphs and seeds")
+               columns=(SCALE, ATE, ATE_SIM2))
+    ok = ok_rows(rows)
+    distribution_figure(ctx, sec, ok, Column("scale_error", "Sim(2) scale error |s - 1| [-]"),
+                        "c5-scale", "Sim(2) scale error per method and graph",
+                        "Sim(2) scale error |s - 1| per method, one panel per graph")
+    bands = scale_by_distance(ctx, rows)
+    if bands:
+        seeds = ok["seed"].nunique()
+        paths = figures.banded_panels(
+            bands, "graph distance from the anchor [edges]",
+            "|d_est / d_truth - 1| [-]", ctx.figures, ctx.name("c5-scale-distance"),
+            title="Local scale error against graph distance from the anchor, per graph",
+            spread=f"inter-quartile range over {seeds} seed{'s' if seeds != 1 else ''}")
+        add_figure(sec, paths, "Scale error against graph distance (hops) from the anchor, one "
+                   "panel per graph: per pose |(distance to the anchor in the estimate) / (in "
+                   "the truth) - 1|; per trial its median in each bin of hops (bins: quantiles "
+                   "of the hops of all trials on the graph, drawn at the bin's median hop), the "
+                   f"line the median over seeds and the band their inter-quartile range "
+                   f"({seeds} seed{'s' if seeds != 1 else ''}: with one seed the band is a "
+                   "line)")
 
+
+def scale_by_distance(ctx: Context, rows: pd.DataFrame,
+                      bins: int = 12) -> dict[str, dict[str, figures.Band]]:
+    """Per graph and method: the local scale error against hops from the anchor, binned by
+    the quantiles of the graph's hops (all its trials pooled), as the median over seeds of
+    each trial's per-bin median with the seeds' inter-quartile range."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import shortest_path
+
+    per_trial: list[pd.DataFrame] = []
+    base_of: dict[str, str] = {}
+    for _, r in ok_rows(rows).iterrows():
+        est = estimate_graph(ctx.results, r)
+        truth = reference_poses(ctx.results, r)
+        if est is None or est.initial is None or truth is None or len(truth) != est.n_poses:
+            continue
+        a = est.anchor
+        adj = sp.coo_matrix((np.ones(est.n_edges), (est.i, est.j)), shape=(est.n_poses,) * 2)
+        hops = shortest_path(adj, directed=False, unweighted=True, indices=a)
+        d_est = np.hypot(*(est.initial[:, :2] - est.initial[a, :2]).T)
+        d_true = np.hypot(*(truth[:, :2] - truth[a, :2]).T)
+        keep = (d_true > 1.0) & np.isfinite(hops)
+        per_trial.append(pd.DataFrame({
+            "graph": str(r["graph"]), "method": str(r["method"]), "seed": r["seed"],
+            "hops": hops[keep], "error": np.abs(d_est[keep] / d_true[keep] - 1.0)}))
+        base_of[str(r["method"])] = str(r["method_base"])
+    if not per_trial:
+        return {}
+    poses = pd.concat(per_trial, ignore_index=True)
+    out: dict[str, dict[str, figures.Band]] = {}
+    for graph, g in poses.groupby("graph", sort=False):
+        if len(g) < bins:
+            continue
+        edges = np.unique(np.quantile(g["hops"], np.linspace(0, 1, bins + 1)))
+        if len(edges) < 2:
+            continue
+        g = g.assign(bin=np.clip(np.searchsorted(edges, g["hops"], side="right") - 1, 0,
+                                 len(edges) - 2))
+        centres = g.groupby("bin")["hops"].median()
+        per_seed = g.groupby(["method", "seed", "bin"], sort=False)["error"].median()
+        curves: dict[str, figures.Band] = {}
+        for method, m in per_seed.groupby(level="method", sort=False):
+            by_bin = m.groupby(level="bin")
+            q = pd.DataFrame({"low": by_bin.quantile(0.25), "centre": by_bin.median(),
+                              "high": by_bin.quantile(0.75)}).sort_index()
+            x = centres.loc[q.index].to_numpy(dtype=float)
+            curves[str(method)] = figures.Band(base_of[str(method)], x,
+                                               q["centre"].to_numpy(dtype=float),
+                                               q["low"].to_numpy(dtype=float),
+                                               q["high"].to_numpy(dtype=float))
+        out[str(graph)] = curves
+    return out
 
 
 @dataclass(frozen=True)
@@ -177,43 +277,3 @@ PARTS: dict[str, Part] = {
     "c5": Part(_c5, judge_c5),
 }
 """Part name -> its builder and judge."""
-
-def scale_by_distance(ctx: Context, rows: pd.DataFrame,
-                      bins: int = 12) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
-    """Per method: bin centres (hops from the anchor) and the median local scale error."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import shortest_path
-
-    per_method: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    base_of: dict[str, str] = {}
-    for _, r in ok_rows(rows).iterrows():
-        est = estimate_graph(ctx.results, r)
-        truth = reference_poses(ctx.results, r)
-        if est is None or est.initial is None or truth is None or len(truth) != est.n_poses:
-            continue
-        a = est.anchor
-        adj = sp.coo_matrix((np.ones(est.n_edges), (est.i, est.j)), shape=(est.n_poses,) * 2)
-        hops = shortest_path(adj, directed=False, unweighted=True, indices=a)
-        d_est = np.hypot(*(est.initial[:, :2] - est.initial[a, :2]).T)
-        d_true = np.hypot(*(truth[:, :2] - truth[a, :2]).T)
-        keep = (d_true > 1.0) & np.isfinite(hops)
-        per_method.setdefault(str(r["method"]), []).append(
-            (hops[keep], np.abs(d_est[keep] / d_true[keep] - 1.0)))
-        base_of[str(r["method"])] = str(r["method_base"])
-    curves = {}
-    for method, parts in per_method.items():
-        h = np.concatenate([p[0] for p in parts])
-        e = np.concatenate([p[1] for p in parts])
-        if len(h) < bins:
-            continue
-        edges = np.unique(np.quantile(h, np.linspace(0, 1, bins + 1)))
-        idx = np.clip(np.searchsorted(edges, h, side="right") - 1, 0, len(edges) - 2)
-        centres, med = [], []
-        for k in range(len(edges) - 1):
-            sel = idx == k
-            if sel.any():
-                centres.append(float(np.median(h[sel])))
-                med.append(float(np.median(e[sel])))
-        curves[method] = (base_of[method], np.array(centres), np.array(med))
-    return curves
-

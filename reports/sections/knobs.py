@@ -1,13 +1,16 @@
 """The `knobs` section: the linear back-end's knobs one at a time, how the preset was chosen,
-and why a short axis (L = 30) fails on manhattan.g2o while L >= 100 does not.
+and what the axis length L does on manhattan.g2o (where a short axis can fail).
 
-The L = 30 analysis reads, for every trial that swept `axis_length`: the accuracy against the
-best-known optimum (`opt_ate_rmse`, else the ATE), the Gauss-Newton step length the back-end
-accepted (`gn_step` in the trial's diagnostics: 1 = the full step, 0.125 = halved three times),
-the rotation error, and from the saved estimates the position error against graph distance from
+Every part is an ablation part (`reports.sections.studies.ablation_part`: interval table,
+per-cell curves, computed conclusions). The axis analysis compares SHORT_AXIS with LONG_AXIS
+and reads, for every trial that swept `axis_length`: the accuracy against the best-known
+optimum (`opt_ate_rmse`, else the ATE), the Gauss-Newton step length the back-end accepted
+(`gn_step` in the trial's diagnostics: 1 = the full step, 0.125 = halved three times), the
+rotation error, and from the saved estimates the position error against graph distance from
 the anchor (which part of the map is wrong). It also counts, in the input graph, the loop
-closures whose two poses nearly coincide (|t| < 0.1 m) and whose translation information is
-strongly anisotropic (eigenvalue ratio > 100): the edges that make manhattan.g2o special.
+closures whose two poses nearly coincide (|t| < NEAR_T) and whose translation information is
+strongly anisotropic (eigenvalue ratio > ANISOTROPY): the edges that make manhattan.g2o
+special.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from linslam.linear.config import best_preset
 from reports import figures
+from reports.ablation import curve_figures
 from reports.data import diagnostic, estimate_graph, ok_rows, optimum_poses, reference_poses
 from reports.sections.common import (
     ATE,
@@ -27,9 +32,8 @@ from reports.sections.common import (
     Section,
     add_figure,
     failures_block,
-    main_table,
-    parameter_figures,
 )
+from reports.sections.studies import ablation_part
 
 OPT_ATE = Column("opt_ate_rmse", "ATE vs optimum [m]")
 #: a loop closure is near-coincident below this translation length (metres) ...
@@ -38,61 +42,86 @@ NEAR_T = 0.1
 ANISOTROPY = 100.0
 
 
-HOW_CHOSEN = (
-    "**How linear-best was chosen.** First by a sweep over generated graphs only (113 "
-    "combinations on 36 Manhattan-like and Intel-like graphs; record "
-    "`experiments/evidence/sweep_linear.csv.gz`, read with pandas as its README shows): the "
-    "geometric mean of ATE / ATE(LM optimum), both against the truth, then the smallest worst "
-    "case within 1 % of the best. That gave L = 30 with the paper's scalar variance and could "
-    "not see its failure on manhattan.g2o: the generated graphs share one information matrix "
-    "per edge kind, and the truth hides a 0.1-1 m gap that the best-known optimum shows. It "
-    "was re-chosen (issue 11; the evidence: `experiments/evidence/linear_best_evidence.md`, "
-    "`experiments/evidence/choose_linear_best.json`) by f/f* against the best-known optimum on "
-    "generated and real graphs within a time budget: L = 300 with the propagated variance, "
-    "one Gauss-Newton step and a final exact position solve at its rotations. "
-    "The `presets` part below scores the old and new presets against both yardsticks.")
+SHORT_AXIS = 30.0
+"""The axis length of the old linear-best (a setting, not a result) ..."""
+LONG_AXIS = 100.0
+"""... and the longer one it is compared with."""
+
+
+def how_chosen() -> str:
+    """How linear-best was chosen: the procedure and where its records are (no figures: those
+    live in the records and in this run's tables)."""
+    best = best_preset()
+    return (
+        "**How linear-best was chosen.** First by a sweep over generated Manhattan-like and "
+        "Intel-like graphs only (record `experiments/evidence/sweep_linear.csv.gz`, read with "
+        "pandas as its README shows): the geometric mean of ATE / ATE(LM optimum), both against "
+        "the truth, then the smallest worst case near the best. That gave a short axis "
+        f"(L = {SHORT_AXIS:g}) with the paper's scalar variance and could not see its failure "
+        "on manhattan.g2o: the generated graphs share one information matrix per edge kind, and "
+        "the truth hides a gap that the best-known optimum shows. It was re-chosen (issue 11; "
+        "the evidence: `experiments/evidence/linear_best_evidence.md`, "
+        "`experiments/evidence/choose_linear_best.json`) by f/f* against the best-known optimum "
+        "on generated and real graphs within a time budget: "
+        f"L = {best.axis_length:g} with the {best.edge_variance} variance, "
+        f"{best.refine.gauss_newton_steps} Gauss-Newton step and a final exact position solve "
+        "at its rotations. The `presets` part below scores the old and new presets against both "
+        "yardsticks.")
+
 
 MECHANISM = (
-    "**Why L = 30 fails on manhattan.g2o (mechanism).** About 44 % of its loop closures join "
-    "poses less than 0.1 m apart (revisits) and carry translation information that is nearly "
-    "singular: about 0.15 m of standard deviation in one direction and about 1 mm in the other "
-    "(eigenvalues about 44 against 1e5-6e6), and a rotation standard deviation 2.5 times "
-    "odometry's. The best-known optimum pins those revisits to a line. The linear stage weighs "
-    "each edge's two equations by one scalar variance (\"paper\": the mean of the covariance "
-    "diagonal), which cannot express that, so its least-squares map differs from the optimum, "
-    "first in rotation (the rotation-error figure: about 0.075 rad RMSE at L = 30, 0.018 rad at "
-    "L = 100); the position error grows with graph distance from the anchor (the "
-    "where-figure). The single Gauss-Newton step of the old linear-best is then cut to 1/8 at "
-    "either L "
-    "(the step-length figure), so what remains is set by how far off the linear stage was; a "
-    "longer axis weighs the rotations more, where the scalar weight is less wrong (0.22 m at "
-    "L = 100), and the propagated variance, which carries each edge's full covariance, removes "
-    "the failure from L = 100 on (0.005 m, full step). Checked on the file "
-    "(`tests/linslam/linear/test_axis_length_mechanism.py`, "
-    "slow): giving those 862 edges odometry information makes L = 30 accurate with a full "
-    "step (giving them odometry's rotation information alone does not: 1.0 m), and twelve "
-    "Gauss-Newton steps from the failing estimate reach the optimum (same "
-    "basin: one step is the limit). The generated family that reproduces it is "
-    "`resimulate:manhattan` (manhattan.g2o's topology and information, fresh noise); the "
-    "Manhattan-like generator's graphs, whose edges share one information matrix, do not.")
+    "**Why a short axis can fail on manhattan.g2o (the mechanism the `axis` part tests).** "
+    "Many of its loop closures join poses that nearly coincide (revisits) and carry translation "
+    "information that is nearly singular (one direction known far better than the other) and "
+    "a rotation uncertainty above odometry's. The best-known optimum pins those revisits to a "
+    "line. The linear stage weighs each edge's two equations by one scalar variance "
+    "(\"paper\": the mean of the covariance diagonal), which cannot express that, so its "
+    "least-squares map differs from the optimum, first in rotation (the rotation-error "
+    "figure), with a position error that grows with graph distance from the anchor (the "
+    "where-figure). A single Gauss-Newton step is then shortened (the step-length figure), so "
+    "what remains is set by how far off the linear stage was; a longer axis weighs the "
+    "rotations more, where the scalar weight is less wrong, and the propagated variance, which "
+    "carries each edge's full covariance, removes the failure. The finding after the figures "
+    "states this run's numbers (how many such closures the graph has, and accuracy, step and "
+    "rotation error at the two axis lengths); on a graph without such closures the mechanism "
+    "does not apply. A slow test checks it on the file "
+    "(`tests/linslam/linear/test_axis_length_mechanism.py`): giving those edges odometry "
+    "information makes the short axis accurate with a full step, giving them odometry's "
+    "rotation information alone does not, and further Gauss-Newton steps from the failing "
+    "estimate reach the optimum (same basin: one step is the limit). The generated family "
+    "that reproduces it is `resimulate:manhattan` (manhattan.g2o's topology and information, "
+    "fresh noise); the Manhattan-like generator's graphs, whose edges share one information "
+    "matrix, do not.")
+
+ACCURACY = Column("accuracy", "ATE vs best-known optimum [m]")
+"""`opt_ate_rmse`, else the ATE of a trial whose reference is the optimum (a data-set file)."""
+COLUMNS = (ATE, ACCURACY, F_RATIO, ROT, TOTAL_MS)
+
+
+def with_accuracy(rows: pd.DataFrame) -> pd.DataFrame:
+    """The rows with ACCURACY's column."""
+    opt = pd.to_numeric(rows.get("opt_ate_rmse", pd.Series(np.nan, index=rows.index)),
+                        errors="coerce")
+    ate = pd.to_numeric(rows.get("ate_rmse", pd.Series(np.nan, index=rows.index)),
+                        errors="coerce")
+    vs_optimum = rows.get("reference", pd.Series("", index=rows.index)).astype(str) == "optimum"
+    return rows.assign(accuracy=opt.fillna(ate.where(vs_optimum)))
+GN_STEP = Column("gn_step", "accepted Gauss-Newton step length [-]", better="higher")
 
 
 def build(ctx: Context, title: str) -> Section:
     sec = Section(title)
-    sec.blocks += [HOW_CHOSEN, MECHANISM]
+    sec.blocks += [how_chosen(), MECHANISM]
     rows = ctx.results.rows
     for part, prows in rows.groupby("part", sort=False):
         c = Context(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic)
         desc = ctx.results.part_description(str(part))
         sec.blocks.append(f"### Part {part}" + (f"\n\n{desc}" if desc else ""))
-        cols = (ATE, OPT_ATE, F_RATIO, ROT, TOTAL_MS)
-        main_table(c, sec, prows, "table", "Accuracy (against the truth; against the "
-                   "best-known optimum where computed) and time per graph and variant.",
-                   columns=cols)
-        swept = [col for col in prows.columns if col.startswith("set.")
-                 and prows[col].astype(str).nunique() > 1 and col != "set.axis_length"]
-        metric = OPT_ATE if _has(prows, "opt_ate_rmse") else ATE
-        parameter_figures(c, sec, prows, swept, metric, "param")
+        prows = with_accuracy(prows)
+        metric = ACCURACY if _has(prows, "accuracy") else ATE
+        ablation_part(c, sec, prows, metric, COLUMNS,
+                      "Accuracy (against the truth; against the best-known optimum where "
+                      "computed) and time per graph, variant and knob value.")
         if "set.axis_length" in prows and (  # a variant swept over L, not presets with one L each
                 prows.groupby("method_base")["set.axis_length"].nunique().max() > 1):
             axis_analysis(c, sec, prows)
@@ -115,22 +144,16 @@ def axis_analysis(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
     ok["acc"] = pd.to_numeric(ok["opt_ate_rmse"] if "opt_ate_rmse" in ok else ok["ate_rmse"],
                               errors="coerce").fillna(pd.to_numeric(ok["ate_rmse"],
                                                                     errors="coerce"))
+    for fig in curve_figures(ok, GN_STEP, ctx.figures, ctx.name("axis-gn"),
+                             ["set.axis_length"]):
+        add_figure(sec, fig.paths, fig.caption)
+    for fig in curve_figures(ok, ROT, ctx.figures, ctx.name("axis-rot"), ["set.axis_length"]):
+        add_figure(sec, fig.paths, fig.caption)
     for gbase, g in ok.groupby("graph_base", sort=False):
-        for col, label, stem, logy in (
-            ("acc", "ATE against the optimum (else truth) [m]", "axis-ate", True),
-            ("gn_step", "accepted Gauss-Newton step length [-]", "axis-gn", True),
-            ("rot_rmse", "rotation RMSE [rad]", "axis-rot", True),
-        ):
-            if pd.to_numeric(g[col], errors="coerce").notna().sum() < 2:
-                continue
-            paths = figures.metric_vs_parameter(g, "L", col, "method_base", "axis length L [m]",
-                                                label, ctx.figures, ctx.name(f"{stem}-{gbase}"),
-                                                title=str(gbase), logx=True, logy=logy)
-            add_figure(sec, paths, f"{label} against the axis length L on {gbase} "
-                       "(median and IQR over seeds)")
-        curves = error_by_distance(ctx, g, (30.0, 100.0))
+        curves = error_by_distance(ctx, g, (SHORT_AXIS, LONG_AXIS))
         if curves:
-            variants = {label: 0 if label.endswith("L = 30") else 1 for label in curves}
+            variants = {label: 0 if label.endswith(f"L = {SHORT_AXIS:g}") else 1
+                        for label in curves}
             paths = figures.binned_curves(curves, "graph distance from the anchor [edges]",
                                           "position error after SE(2) alignment [m]",
                                           ctx.figures, ctx.name(f"axis-where-{gbase}"),
@@ -138,7 +161,8 @@ def axis_analysis(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
                                           variants=variants)
             add_figure(sec, paths, f"Which part of the map is wrong on {gbase}: median position "
                        "error (against the optimum where computed, else the truth) per band of "
-                       "graph distance from the anchor, for L = 30 and L = 100")
+                       f"graph distance from the anchor, for L = {SHORT_AXIS:g} and "
+                       f"L = {LONG_AXIS:g}")
         sec.blocks.append(finding(ctx, g, str(gbase), curves))
 
 
@@ -186,25 +210,28 @@ def near_coincident_loops(ctx: Context, row: pd.Series) -> tuple[int, int]:
 
 def finding(ctx: Context, rows: pd.DataFrame, graph: str,
             curves: dict[str, tuple[str, np.ndarray, np.ndarray]] | None = None) -> str:
-    """The L = 30 against L = 100 comparison on one graph, in numbers from these trials."""
-    lines = [f"**L = 30 against L = 100 on {graph}.**"]
+    """The short against the long axis on one graph, in numbers from these trials."""
+    short, long = f"L = {SHORT_AXIS:g}", f"L = {LONG_AXIS:g}"
+    lines = [f"**{short} against {long} on {graph}.**"]
     for label, (_, xs, ys) in (curves or {}).items():
-        if label.endswith("L = 30") and len(xs) >= 2:
+        if label.endswith(short) and len(xs) >= 2:
             half = xs <= np.median(xs)
             lines.append(f"Where ({label}): median position error {np.median(ys[half]):.3g} m "
                          f"up to {np.median(xs):.0f} edges from the anchor, "
                          f"{np.median(ys[~half]):.3g} m beyond.")
     for base, g in rows.groupby("method_base", sort=False):
         med = g.groupby("L")[["acc", "gn_step", "rot_rmse"]].median()
-        if 30.0 in med.index and 100.0 in med.index:
-            a, b = med.loc[30.0], med.loc[100.0]
-            lines.append(f"{base}: ATE {a['acc']:.3g} m at L = 30 against {b['acc']:.3g} m at "
-                         f"L = 100 ({a['acc'] / b['acc']:.1f}x); accepted Gauss-Newton step "
+        if SHORT_AXIS in med.index and LONG_AXIS in med.index:
+            a, b = med.loc[SHORT_AXIS], med.loc[LONG_AXIS]
+            lines.append(f"{base}: ATE {a['acc']:.3g} m at {short} against {b['acc']:.3g} m at "
+                         f"{long} ({a['acc'] / b['acc']:.3g}x); accepted Gauss-Newton step "
                          f"{a['gn_step']:.3g} against {b['gn_step']:.3g}; rotation RMSE "
                          f"{a['rot_rmse']:.3g} against {b['rot_rmse']:.3g} rad.")
     near, loops = near_coincident_loops(ctx, rows.iloc[0])
     if loops:
         lines.append(f"Input graph: {near} of {loops} loop closures ({near / loops:.0%}) join "
-                     f"poses less than {NEAR_T} m apart with translation information whose "
-                     f"eigenvalues differ by more than {ANISOTROPY:g}x.")
+                     f"poses less than {NEAR_T:g} m apart with translation information whose "
+                     f"eigenvalues differ by more than {ANISOTROPY:g}x"
+                     + ("; the mechanism above does not apply to this graph." if near == 0
+                        else "."))
     return " ".join(lines)

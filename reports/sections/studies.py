@@ -1,14 +1,18 @@
 """Sections for the sweeps: noise, outliers, scaling, initialization, real, the ablations, and
-a generic one for any other config (a table per part, the metric against each swept
-parameter)."""
+a generic one for any other config. An ablation part (`ablation_part`, also the generic
+section's) is an interval table per knob, its curves per cell and conclusions computed from
+that table (`reports.ablation`); the studies draw the same per-cell curves without a
+conclusion."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
 
-from reports import figures
-from reports.data import ok_rows, swept_columns, timing_note
+from reports import ablation, figures
+from reports.data import ok_rows, timing_note, with_shown_figures
 from reports.sections.common import (
     ATE,
     F_RATIO,
@@ -27,7 +31,6 @@ from reports.sections.common import (
     add_table,
     failures_block,
     main_table,
-    parameter_figures,
     time_and_memory_against_poses,
     time_column,
     trajectory_figure,
@@ -55,25 +58,51 @@ def _parts(ctx: Context, sec: Section, per_part) -> Section:  # type: ignore[no-
     return sec
 
 
+def ablation_part(ctx: Context, sec: Section, rows: pd.DataFrame, metric: Column,
+                  columns: Sequence[Column], caption: str) -> None:
+    """An ablation part: the interval table of every knob, its curves per cell (never pooled
+    across graphs or conditions) and the conclusions computed from that table
+    (`reports.ablation`)."""
+    ok = with_shown_figures(ok_rows(rows))
+    cols = [c for c in columns
+            if c.key in ok and pd.to_numeric(ok[c.key], errors="coerce").notna().any()]
+    if metric not in cols and metric.key in ok:
+        cols.insert(0, metric)
+    if ok.empty or not cols:
+        return
+    add_table(ctx, sec, ablation.interval_table(ok, cols, ctx.name("table"), caption))
+    for fig in ablation.curve_figures(ok, metric, ctx.figures, ctx.name("curve")):
+        add_figure(sec, fig.paths, fig.caption)
+    sec.blocks.append(ablation.conclusions_block(ablation.conclusions(ok, metric), metric))
+
+
 def generic(ctx: Context, title: str) -> Section:
-    """A table per part and the metric against every swept parameter."""
+    """Per part: every knob's interval table, its curves per cell and the conclusions."""
     sec = Section(title)
 
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
-        main_table(c, s, rows, "table", "Accuracy and time per graph and method.",
-                   columns=(ATE, ROT, F_RATIO, TOTAL_MS, REJECTED, PRECISION, RECALL))
-        metric = accuracy_metric(rows)
-        parameter_figures(c, s, rows, swept_columns(ok_rows(rows)), metric, "param")
+        ablation_part(c, s, rows, accuracy_metric(rows),
+                      (ATE, ROT, F_RATIO, TOTAL_MS, PRECISION, RECALL),
+                      "Accuracy and time per graph, variant and knob value.")
 
     return _parts(ctx, sec, per_part)
 
 
 def gps_triangles(ctx: Context, title: str) -> Section:
-    """As `generic`, plus the ATE against delta_req figure the issue names."""
+    """As `generic` (the ATE against delta_req figure among the curves)."""
     sec = generic(ctx, title)
     if "set.delta_req" not in ctx.results.rows:
         sec.blocks.append("(no delta_req sweep in these results)")
     return sec
+
+
+def seed_curves(ctx: Context, sec: Section, rows: pd.DataFrame, metric: Column,
+                knobs: Sequence[str] | None = None) -> None:
+    """The metric against each knob per cell, with its interval over seeds (no conclusion:
+    for a study's conditions, such as the noise level, "best" means nothing)."""
+    for fig in ablation.curve_figures(ok_rows(rows), metric, ctx.figures, ctx.name("curve"),
+                                      knobs):
+        add_figure(sec, fig.paths, fig.caption)
 
 
 def noise(ctx: Context, title: str) -> Section:
@@ -82,7 +111,7 @@ def noise(ctx: Context, title: str) -> Section:
     def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
         main_table(c, s, rows, "table", "ATE against the truth per noise level and method.",
                    columns=(ATE, ROT, TOTAL_MS))
-        parameter_figures(c, s, rows, swept_columns(ok_rows(rows)), ATE, "ate")
+        seed_curves(c, s, rows, ATE)
         trajectory_figure(c, s, rows, "noise")
 
     return _parts(ctx, sec, per_part)
@@ -97,16 +126,7 @@ def outliers(ctx: Context, title: str) -> Section:
         main_table(c, s, rows, "table", "ATE and rejections per policy, ratio and method.",
                    keys=(*keys, "method"),
                    columns=(ATE, REJECTED, PRECISION, RECALL, TOTAL_MS))
-        if "graph.outliers" in ok:
-            data = ok.assign(ratio=pd.to_numeric(ok["graph.outliers"], errors="coerce"))
-            pol_col = "graph.outlier_policy" if "graph.outlier_policy" in ok else None
-            groups = data.groupby(pol_col, sort=False) if pol_col else [("all", data)]
-            for policy, g in groups:
-                paths = figures.metric_vs_parameter(
-                    g, "ratio", "ate_rmse", "method", "outlier ratio [-]", "ATE [m]",
-                    c.figures, c.name(f"ate-{policy}"), title=f"policy {policy}", logy=True)
-                add_figure(s, paths, f"ATE against the outlier ratio, policy {policy} "
-                           "(median and IQR over seeds)")
+        seed_curves(c, s, rows, ATE, ["graph.outliers"])
         if {"precision", "recall"} <= set(ok.columns) and ok["recall"].notna().any():
             paths = figures.precision_recall(ok, c.figures, c.name("pr"))
             add_figure(s, paths, "Precision and recall of each trial's rejected edges against "
@@ -191,31 +211,5 @@ def initialization(ctx: Context, title: str) -> Section:
                                               "total time [s]", c.figures, c.name("time"),
                                               title="time", logy=True)
             add_figure(s, fig, "Total time (initializer + LM) against noise, per start")
-
-    return _parts(ctx, sec, per_part)
-
-
-def real(ctx: Context, title: str) -> Section:
-    sec = Section(title)
-
-    def per_part(c: Context, s: Section, rows: pd.DataFrame) -> None:
-        ok = ok_rows(rows)
-        data = rows.copy()
-        if "flat_optimum" in data:
-            flat = data["flat_optimum"].astype(str).str.lower() == "true"
-            data["graph"] = np.where(flat, data["graph"].astype(str) + " (flat optimum)",
-                                     data["graph"].astype(str))
-        main_table(c, s, data, "table", "f/f* against the best-known optimum, ATE against it, "
-                   "time.", columns=(F_RATIO, ATE, ROT, TOTAL_MS))
-        graphs = list(dict.fromkeys(ok["graph"]))
-        methods = list(dict.fromkeys(ok["method"]))
-        ok = ok.assign(excess=np.maximum(pd.to_numeric(ok["f_ratio"], errors="coerce") - 1.0,
-                                         1e-12))
-        for col, label, stem in (("excess", "f/f* - 1 [-] (median; floor 1e-12)", "fratio"),
-                                 ("total_s", "total time [s] (median)", "time")):
-            table = ok.pivot_table(index="graph", columns="method", values=col, aggfunc="median")
-            paths = figures.grouped_bars(table, graphs, methods, label, c.figures, c.name(stem))
-            add_figure(s, paths, f"{label} per real graph and method")
-        trajectory_figure(c, s, rows, "real")
 
     return _parts(ctx, sec, per_part)

@@ -8,8 +8,9 @@ fill-reducing ordering of the n-node graph (`node_ordering`), expanded per block
 all. `block_pattern` turns it into a `BlockPattern`: the CSC pattern of the reduced,
 permuted normal matrix and the position of every entry of every edge's 2k x 2k block in it,
 so a normal matrix is assembled by one sparse product (`BlockPattern.operator`, cached with the
-pattern and built when a pattern's second real matrix is assembled: the first, and every one of
-very large graphs, is one `bincount`, which sums the same entries in the same order) and never
+pattern and built when a pattern's second real (or complex) matrix is assembled: the first of
+each kind, and every one of very large graphs, is one `bincount` (two for complex blocks), which
+sums the same entries in the same order) and never
 sliced (`H[keep][:, keep]`).
 Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
 noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
@@ -215,9 +216,10 @@ class BlockPattern:
     fixed node (dropped)."""
     key: bytes
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
-    real_assemblies: list[int] = field(default_factory=lambda: [0], repr=False)
-    """How many real matrices were assembled in this pattern (one mutable count): the first is
-    scattered by `np.bincount`, later ones by `operator` (`upper_matrix`)."""
+    assemblies: list[int] = field(default_factory=lambda: [0, 0], repr=False)
+    """How many real and complex matrices were assembled in this pattern (mutable counts): the
+    first of each kind is scattered by `np.bincount`, later ones by `operator` or
+    `complex_operator` (`upper_matrix`)."""
 
     @property
     def size(self) -> int:
@@ -245,14 +247,15 @@ class BlockPattern:
         conjugated, to its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
-        first_real = not np.iscomplexobj(U) and self.real_assemblies[0] == 0
-        if not np.iscomplexobj(U):
-            self.real_assemblies[0] += 1
-        # building the real operator costs a few bincounts: a structure solved once never
+        is_complex = np.iscomplexobj(U)
+        first = self.assemblies[is_complex] == 0
+        self.assemblies[is_complex] += 1
+        # building an operator costs more than a few bincounts: a structure solved once never
         # needs it, and both sum every entry in the same order (the same matrix, bit for bit)
-        if not self.assembled_by_operator or (first_real and "operator" not in self.__dict__):
+        built = ("complex_operator" if is_complex else "operator") in self.__dict__
+        if not self.assembled_by_operator or (first and not built):
             return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
-        if np.iscomplexobj(U):
+        if is_complex:
             # one real product on the interleaved (real, imaginary) parts, none copied
             parts = np.ascontiguousarray(U, dtype=np.complex128).view(np.float64).ravel()
             data = (self.complex_operator @ parts).view(np.complex128)
@@ -286,8 +289,8 @@ class BlockPattern:
         float64 view of the complex upper triangles), giving the interleaved parts of the
         data: a real part goes to an entry's place and its mirror, an imaginary part to the
         place and, negated, to the mirror (conjugation); a diagonal entry's imaginary part,
-        rounding in a Hermitian product, is dropped. Built when a complex matrix is first
-        assembled."""
+        rounding in a Hermitian product, is dropped. Built when a pattern's second complex
+        matrix is assembled."""
         S = self._operator(complex_parts=True)
         assert S is not None, "no operator above OPERATOR_MAX entries"
         return S
@@ -426,16 +429,34 @@ def node_pattern(i: IntArray, j: IntArray, n: int, fixed: int, ordering: Orderin
         return hit
     rank = node_rank(node_ordering(i, j, n, ordering), fixed)
     N = int(np.count_nonzero(rank >= 0))
-    i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
-    ends = np.stack([rank[i], rank[j]], axis=1)  # (m, 2)
-    r_node = np.broadcast_to(ends[:, :, None], (len(i), 2, 2))
-    c_node = np.broadcast_to(ends[:, None, :], (len(i), 2, 2))
-    valid = (r_node >= 0) & (c_node >= 0)
-    diag = np.arange(N)
-    lin = np.concatenate([c_node[valid] * N + r_node[valid], diag * N + diag])
+    m = len(i)
+    ri, rj = rank[np.asarray(i)], rank[np.asarray(j)]
+    # the column-major keys c N + r of each edge's (end, end) pairs, (0, 0), (0, 1), (1, 0),
+    # (1, 1) as (row end, column end), then the diagonal; a pair on the held node gets the
+    # key N^2, which sorts after every real one (written on whole columns: no masks, no
+    # broadcast views, whose short inner loops cost more than the arithmetic)
+    lin = np.empty(4 * m + N, dtype=np.int64)
+    pairs = lin[: 4 * m].reshape(4, m)
+    np.multiply(ri, N, out=pairs[0])
+    pairs[1] = rj * N
+    pairs[2], pairs[3] = pairs[0] + rj, pairs[1] + rj
+    pairs[0] += ri
+    pairs[1] += ri
+    held = np.flatnonzero((ri < 0) | (rj < 0))
+    if len(held):
+        i_held, j_held = ri[held] < 0, rj[held] < 0
+        on_held = np.stack([i_held, i_held | j_held, i_held | j_held, j_held])
+        block = pairs[:, held]
+        block[on_held] = N * N
+        pairs[:, held] = block
+    lin[4 * m:] = np.arange(N) * (N + 1)
     uniq, inverse = np.unique(lin, return_inverse=True)
-    q = np.full((len(i), 2, 2), -1, dtype=np.int64)
-    q[valid] = inverse[: int(valid.sum())]
+    if len(held):
+        uniq = uniq[:-1]  # the held pairs' key
+    q4 = inverse[: 4 * m].reshape(4, m)
+    if len(held):
+        q4[:, held] = np.where(pairs[:, held] == N * N, -1, q4[:, held])
+    q = np.ascontiguousarray(q4.T).reshape(m, 2, 2)
     counts = np.bincount(uniq // N, minlength=N)
     ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return _NODE_PATTERNS.store(key, NodePattern(rank, q, uniq % N, ptr))
@@ -471,22 +492,24 @@ def block_pattern(
     start = k * node_ptr[np.arange(size) // k] - indptr[:-1]  # per block column
     indices = np.take(expanded, np.arange(nnz) + np.repeat(start, col_counts))
     # every edge's 2k x 2k block, (end, component) by (end, component), ends (i, j)
-    ends = np.stack([rank[np.asarray(i)], rank[np.asarray(j)]], axis=1)
-    m = len(ends)
-    col_node = np.maximum(ends, 0)[:, None, :]  # (m, 1, 2): the node column of each pair
-    base = k * k * node_ptr[col_node] + k * (q - node_ptr[col_node])  # (m, 2, 2)
-    stride = k * counts[np.maximum(ends, 0)]  # (m, 2): the rows of each end's block column
+    m = len(q)
+    column_node = np.maximum(np.stack([rank[np.asarray(i)], rank[np.asarray(j)]], axis=1), 0)
+    stride = k * counts[column_node]  # (m, 2): the rows of each end's block column
     # entry (row, col) of the 2k x 2k block, row = k end_r + a, col = k end_c + b, sits at
-    # base[end_r, end_c] + b stride[end_c] + a: `starts` holds the first two terms for every
-    # (end_r, end_c, b), so each entry is one gather of its 4 k columns (two gathers of the
-    # (m, 2, 2) arrays were slower); the upper triangle, then the mirrors
-    starts = (base[:, :, :, None] + stride[:, None, :, None] * a).reshape(m, 4 * k)
+    # base[end_r, end_c] + b stride[end_c] + a, base = k^2 ptr[c] + k (q - ptr[c]) for the
+    # pair's node column c; all on (m, 4) and (m, 4 k^2) arrays (broadcasts over (m, 2, 2)
+    # blocks run short inner loops, slower than the gathers); the upper triangle, then the
+    # mirrors
+    base = k * q.reshape(m, 4) + (k * k - k) * np.take(node_ptr[column_node], [0, 1, 0, 1], 1)
     up_r, up_c, off = triangle(k)
     rows = np.concatenate([up_r, up_c[off]])
     cols = np.concatenate([up_c, up_r[off]])
     pair = 2 * (rows // k) + cols // k  # (end_r, end_c) as a flat index into (2, 2)
-    targets = np.take(starts, k * pair + cols % k, axis=1)  # (m, 4 k^2)
-    targets += rows % k
+    targets = np.take(base, pair, axis=1)  # (m, 4 k^2)
+    within = np.take(stride, cols // k, axis=1)
+    within *= cols % k
+    within += rows % k
+    targets += within
     held = q.reshape(m, 4) < 0  # only the few edges on the held node have such pairs
     on_held = np.flatnonzero(held.any(axis=1))
     targets[on_held] = np.where(held[on_held][:, pair], nnz, targets[on_held])

@@ -255,6 +255,7 @@ def test_the_sparse_operator_assembles_what_bincount_scatters(k, complex_blocks,
     upper = blocks[:, rows, cols]
     pattern = structure.block_pattern(g.i, g.j, n, k, 6, "amd")
     assert pattern.operator is not None
+    assert pattern.complex_operator is not None  # built: the first matrix uses it too
     with_operator = pattern.upper_matrix(upper)
     monkeypatch.setattr(structure, "OPERATOR_MAX", 0)
     fresh = structure.BlockPattern(pattern.n, pattern.k, pattern.fixed, pattern.index,
@@ -296,17 +297,25 @@ def test_edges_key_is_remembered_per_array_object_and_edges_are_read_only():
 
 @pytest.mark.parametrize("k", [1, 2, 3])
 @pytest.mark.parametrize("fixed", [0, 6, 29, -1])
-def test_first_real_matrix_is_scattered_and_equals_the_operators_bit_for_bit(k, fixed):
+@pytest.mark.parametrize("complex_blocks", [False, True])
+def test_first_matrix_of_each_kind_is_scattered_and_equals_the_operators_bit_for_bit(
+    k, fixed, complex_blocks
+):
     g = noisy_graph(4)
     rng = np.random.default_rng(k)
-    rows, _, _ = structure.triangle(k)
+    rows, cols, _ = structure.triangle(k)
     structure.clear_caches()
     pattern = structure.block_pattern(g.i, g.j, g.n_poses, k, fixed, "amd")
-    upper = rng.normal(size=(g.n_edges, len(rows))) * 10.0 ** rng.uniform(-3, 3, (g.n_edges, 1))
+    scale = 10.0 ** rng.uniform(-3, 3, (g.n_edges, 1))
+    upper = rng.normal(size=(g.n_edges, len(rows))) * scale
+    if complex_blocks:  # a Hermitian block's upper triangle: its diagonal is real
+        upper = upper + 1j * np.where(rows == cols, 0.0, rng.normal(size=upper.shape)) * scale
+    name, other = ("complex_operator", "operator") if complex_blocks else ("operator",
+                                                                           "complex_operator")
     first = pattern.upper_matrix(upper)
-    assert "operator" not in pattern.__dict__  # a structure solved once never builds it
+    assert name not in pattern.__dict__  # a structure solved once never builds it
     second = pattern.upper_matrix(upper)
-    assert "operator" in pattern.__dict__
+    assert name in pattern.__dict__ and other not in pattern.__dict__
     assert np.array_equal(first.data, second.data)
     assert np.array_equal(first.indices, second.indices)
     assert np.array_equal(first.indptr, second.indptr)

@@ -12,7 +12,9 @@
 4. scale: Procedure 7 picks rho;
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
 6. refinement (beyond the paper): optional heading solve (the rotation measurements in the
-   recovered rotations' basin), second linear solve, Gauss-Newton steps.
+   recovered rotations' basin, or in the local anchors' basin when that is better on a graph
+   reaching beyond `local_anchor_hops` from the anchor: `linslam.linear.partition`), second
+   linear solve, Gauss-Newton steps.
 
 GPS (paper section 4.2, Procedure 8; `linslam.linear.gps`): the fixes' equations on node
 positions are substituted onto the virtual points and stacked with the edge equations in step
@@ -68,6 +70,7 @@ from linslam.linear.gps import (
     similarity_to_fixes,
     weight_calibration,
 )
+from linslam.linear.partition import local_anchor_basin
 from linslam.linear.refinement import Refined, refine_estimate
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
@@ -399,7 +402,9 @@ def finish_linear(
     if graph.n_edges == 0:  # one pose (a connected graph with no edge): nothing to refine
         refined = Refined(se2.from_heading(positions, theta), None, 0, "")
     else:
-        refined = refine_estimate(graph, config, theta, positions, anchor, fixed_anchor, rows)
+        theta, refine_config = local_anchors(graph, config, theta, anchor, diagnostics)
+        refined = refine_estimate(graph, refine_config, theta, positions, anchor, fixed_anchor,
+                                  rows)
     # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
     # None: evaluating it is the harness's scoring, not part of the method or its time)
     poses, cost, iterations = refined.poses, refined.cost, refined.iterations
@@ -456,6 +461,31 @@ def finish_linear(
         message=message,
         diagnostics=diagnostics,
     )
+
+
+def local_anchors(
+    graph: PoseGraph, config: LinearConfig, theta: FloatArray, anchor: int, diagnostics: dict
+) -> tuple[FloatArray, LinearConfig]:
+    """With the heading solve and `local_anchor_hops` set: the heading solve from the better of
+    Procedure 9's rotations and the local anchors' (`partition.local_anchor_basin`), and the
+    config for the rest of the refinement (its heading solve done). Unchanged when the stage
+    is off or every node is within the radius of the anchor (then nothing is solved).
+    Records local_anchor_* diagnostics when it runs."""
+    radius = config.refine.local_anchor_hops
+    if radius is None or not config.refine.heading_solve or config.refinement is None:
+        return theta, config
+    t = time.perf_counter()
+    basin = local_anchor_basin(graph, theta, anchor, radius, config.solver_options.solver,
+                               config.solver_options.ordering)
+    if basin is None:
+        return theta, config
+    diagnostics.update(
+        local_anchor_cells=basin.n_cells,
+        local_anchor_kept=basin.local_kept,
+        local_anchor_costs=list(basin.costs),
+        local_anchor_s=time.perf_counter() - t,
+    )
+    return basin.theta, replace(config, refine=replace(config.refine, heading_solve=False))
 
 
 @functools.lru_cache(maxsize=64)

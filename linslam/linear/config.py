@@ -82,7 +82,19 @@ class RefineOptions:
     gauss_newton_cg_iterations: int = 10
     """With "pcg" or "reuse": the CG iterations per Gauss-Newton step."""
 
+    local_anchor_hops: int | None = None
+    """With the heading solve: the radius, in hops, within which an anchored solution is
+    trusted. When some node is farther than this from the anchor, the headings are also solved
+    from local anchors (cells within this many hops of their own seeds, each solved anchored at
+    its seed, then aligned; `linslam.linear.partition`), and the heading solve keeps, of that
+    estimate and Procedure 9's, the one whose basin's minimiser has the lower rotation cost.
+    None: off (the graph is never cut)."""
+
     def __post_init__(self) -> None:
+        if self.local_anchor_hops is not None and not (
+                isinstance(self.local_anchor_hops, int) and self.local_anchor_hops >= 1):
+            raise ValueError(f"local_anchor_hops must be an integer >= 1 or None, got "
+                             f"{self.local_anchor_hops!r}")
         if not (isinstance(self.gauss_newton_steps, int) and self.gauss_newton_steps >= 1):
             raise ValueError(f"gauss_newton_steps must be an integer >= 1, got "
                              f"{self.gauss_newton_steps!r}")
@@ -196,7 +208,8 @@ FLAT_KEYS: dict[str, tuple[str | None, str]] = {
     "rotation": (None, "rotation"),
     **{name: ("refine", name) for name in (
         "position_refinement", "heading_solve", "gauss_newton_steps", "final_position_solve",
-        "gauss_newton_update", "gauss_newton_solver", "gauss_newton_cg_iterations")},
+        "gauss_newton_update", "gauss_newton_solver", "gauss_newton_cg_iterations",
+        "local_anchor_hops")},
     "eps_thres": (None, "eps_thres"),
     "solver": ("solver_options", "solver"),
     "ordering": ("solver_options", "ordering"),
@@ -367,8 +380,10 @@ def paper_preset() -> LinearConfig:
 
 def best_preset() -> LinearConfig:
     """The most accurate combination of knobs near a time budget (beyond the paper): L = 300,
-    division-free equations, propagated variances, the heading solve, the position solve and
-    one Gauss-Newton rotation step. Its evidence: experiments/evidence/linear_best_evidence.md."""
+    division-free equations, propagated variances, the heading solve (with local anchors on
+    graphs that reach beyond their radius from the anchor), the position solve and one
+    Gauss-Newton rotation step. Its evidence: experiments/evidence/linear_best_evidence.md,
+    and for the local anchors experiments/evidence/local_anchors_evidence.md."""
     return LinearConfig(
         axis_length=300.0,
         equation_form="division_free",
@@ -378,6 +393,7 @@ def best_preset() -> LinearConfig:
         gauss_newton_update="rotation",
         final_position_solve=True,
         heading_solve=True,
+        local_anchor_hops=150,
     )
 
 

@@ -13,7 +13,11 @@ from the virtual-point solution, which sees every loop at once.
 Why it helps: the anchored virtual-point solution shrinks with the distance from its anchor
 (`LinearConfig.anchor_choice`), so on long drifting graphs the far frames' rotations come from
 tiny vectors, while the rotation measurements alone pin the relative headings of every
-loop.
+loop. The solve is exact only in the basin it starts in: where the far frames' relative
+rotations are off by more than pi the multiples are wrong, and re-deriving them from its own
+minimiser does not move it (each wrong loop's 2 pi is spread over the loop's edges). Local
+anchors (`linslam.linear.partition`) supply a second start on graphs that large; both are
+solved at once (`heading_solve` with several columns) and compared by `rotation_cost`.
 """
 
 from __future__ import annotations
@@ -40,6 +44,19 @@ def heading_weights(information: FloatArray) -> FloatArray:
     return np.asarray(f - (a * e * e - 2.0 * b * c * e + d * c * c) / minor, dtype=np.float64)
 
 
+def rotation_cost(graph: PoseGraph, theta: FloatArray) -> FloatArray:
+    """0.5 sum_e w_e wrap(theta_j - theta_i - theta_ij)^2 (the heading solve's objective, each
+    residual wrapped), for headings (n,) or several candidates (n, r): a float or (r,)."""
+    w = heading_weights(graph.information)
+    r = _wrapped_residual(graph, theta)
+    return np.asarray(0.5 * np.einsum("m,m...->...", w, r * r), dtype=np.float64)
+
+
+def _wrapped_residual(graph: PoseGraph, theta: FloatArray) -> FloatArray:
+    z = graph.measurement[:, 2]
+    return se2.wrap_angle(theta[graph.j] - theta[graph.i] - z.reshape(-1, *[1] * (theta.ndim - 1)))
+
+
 def heading_solve(
     graph: PoseGraph,
     theta: FloatArray,
@@ -49,9 +66,11 @@ def heading_solve(
 ) -> FloatArray:
     """The headings (n,) minimising sum_e w_e (theta_j - theta_i - theta_ij + 2 pi k_e)^2 with
     each k_e the multiple that wraps the residual at `theta` into [-pi, pi), node `held`'s
-    heading kept (the problem fixes headings only up to a common rotation)."""
+    heading kept (the problem fixes headings only up to a common rotation). `theta` (n, r)
+    solves r candidates at once with one factorization, column by column."""
     w = heading_weights(graph.information)
-    r = se2.wrap_angle(theta[graph.j] - theta[graph.i] - graph.measurement[:, 2])
+    r = _wrapped_residual(graph, theta)
     laplacian = translation_laplacian(graph, held, solver, ordering, w, "the heading Laplacian")
-    return np.asarray(theta + laplacian.difference_step(graph.i, graph.j, w * r),
+    weighted = w * r if theta.ndim == 1 else w[:, None] * r
+    return np.asarray(theta + laplacian.difference_step(graph.i, graph.j, weighted),
                       dtype=np.float64)

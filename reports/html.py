@@ -1,16 +1,24 @@
 """A self-contained HTML rendering of the report's Markdown (no network, no extra package).
 
 Renders the subset the report writes: headings, paragraphs, pipe tables, images, links, bold,
-italics, inline code, bullet lists and fenced code blocks. Every character of the text is
-HTML-escaped (attribute values too), so a label or a description can never inject markup, and
-a link or image keeps its target only when that is an http, https or relative URL. The page is
-one file with its styles inline; images stay as relative links to the PNGs beside it.
+italics, inline code, bullet lists and fenced code blocks, with a table of contents of every
+heading (each heading gets an anchor). Every character of the text is HTML-escaped (attribute
+values too), so a label or a description can never inject markup, and a link keeps its target
+only when that is an http, https or relative URL.
+
+It renders without a network: the styles are inline, there is no script, and no resource
+loads from anywhere but the report folder. Images stay as relative links to the PNGs beside
+the page (so report.html stays small and the report folder is what one moves or ships); an
+image whose source is not a relative path inside the folder (an http(s) URL, an absolute path,
+a `..` that climbs out) becomes a plain link to it, never an `<img>` that would load it.
 """
 
 from __future__ import annotations
 
 import html
+import posixpath
 import re
+from dataclasses import dataclass
 from urllib.parse import unquote
 
 _STYLE = """
@@ -22,6 +30,8 @@ th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
 img { max-width: 100%; border: 1px solid #eee; }
 code, pre { background: #f6f8fa; font-size: 0.9em; } pre { padding: 0.8em; overflow-x: auto; }
 h1, h2, h3 { border-bottom: 1px solid #eee; padding-bottom: 0.2em; }
+nav.toc { background: #fafafa; border: 1px solid #eee; padding: 0.4em 1em; font-size: 0.92em; }
+nav.toc ul { margin: 0.2em 0; padding-left: 1.3em; }
 """
 
 
@@ -53,6 +63,18 @@ def safe_url(url: str) -> bool:
     return True
 
 
+def local_image(url: str) -> bool:
+    """True for an image source the page may load: a relative path that stays inside the
+    report folder (no scheme, not absolute or protocol-relative, no `..` above the folder)."""
+    if not safe_url(url) or _SCHEME.match(url.strip()):
+        return False
+    path = unquote(html.unescape(url)).split("?", 1)[0].split("#", 1)[0].replace("\\", "/")
+    if not path or path.startswith("/"):
+        return False
+    normal = posixpath.normpath(path)
+    return normal != ".." and not normal.startswith("../")
+
+
 def _emphasis(escaped: str) -> str:
     escaped = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", escaped)
     return re.sub(r"(?<![*\w])\*([^*\s][^*]*)\*(?![*\w])", r"<em>\1</em>", escaped)
@@ -75,6 +97,8 @@ def inline(text: str) -> str:
         if not safe_url(url):
             return keep(html.escape(m.group(0)))
         if m["src"] is not None:
+            if not local_image(url):  # a link, so that rendering loads nothing from outside
+                return keep(f'<a href="{html.escape(url)}">{html.escape(m["alt"] or url)}</a>')
             return keep(f'<img src="{html.escape(url)}" alt="{html.escape(m["alt"])}">')
         return keep(f'<a href="{html.escape(url)}">{inline(m["text"])}</a>')
 
@@ -93,9 +117,59 @@ def _cells(line: str) -> list[str]:
     return [c.strip().replace(r"\|", "|") for c in re.split(r"(?<!\\)\|", body)]
 
 
+@dataclass(frozen=True)
+class Heading:
+    """A heading of the page, as the table of contents lists it."""
+
+    level: int
+    """1 to 6."""
+    anchor: str
+    """Its `id` (unique in the page)."""
+    html: str
+    """Its rendered text."""
+
+
+def _anchor(text: str, taken: set[str]) -> str:
+    """A unique id from a heading's text: lower-case letters, digits and dashes."""
+    base = re.sub(r"[^a-z0-9]+", "-", html.unescape(re.sub(r"<[^>]*>", "", text)).lower())
+    base = base.strip("-") or "section"
+    anchor, k = base, 2
+    while anchor in taken:
+        anchor, k = f"{base}-{k}", k + 1
+    taken.add(anchor)
+    return anchor
+
+
+def _plain(rendered: str) -> str:
+    """Rendered inline HTML as escaped text (a heading's link must not nest in the TOC's)."""
+    return html.escape(html.unescape(re.sub(r"<[^>]*>", "", rendered)))
+
+
+def table_of_contents(headings: list[Heading]) -> str:
+    """Nested lists of links to every heading, by level."""
+    if not headings:
+        return ""
+    out = ['<nav class="toc"><p><strong>Contents</strong></p>']
+    depth = 0
+    top = min(h.level for h in headings)
+    for h in headings:
+        level = h.level - top + 1
+        if level > depth:
+            out.append("<ul><li>" * (level - depth))
+        else:
+            out.append("</li></ul>" * (depth - level) + "</li><li>")
+        depth = level
+        out.append(f'<a href="#{h.anchor}">{_plain(h.html)}</a>')
+    out.append("</li></ul>" * depth + "</nav>")
+    return "".join(out)
+
+
 def markdown_to_html(markdown: str, title: str = "report") -> str:
-    """The whole page."""
+    """The whole page: the table of contents after the first heading when that is the page's
+    title (level 1), else at the top."""
     out: list[str] = []
+    headings: list[Heading] = []
+    taken: set[str] = set()
     lines = markdown.splitlines()
     k = 0
     para: list[str] = []
@@ -121,7 +195,9 @@ def markdown_to_html(markdown: str, title: str = "report") -> str:
         elif m := re.match(r"^(#{1,6})\s+(.*)$", stripped):
             flush()
             level = len(m.group(1))
-            out.append(f"<h{level}>{inline(m.group(2))}</h{level}>")
+            text = inline(m.group(2))
+            headings.append(Heading(level, _anchor(text, taken), text))
+            out.append(f'<h{level} id="{headings[-1].anchor}">{text}</h{level}>')
         elif stripped.startswith("|") and k + 1 < len(lines) and re.match(
                 r"^\|?\s*:?-{3,}", lines[k + 1].strip()):
             flush()
@@ -149,6 +225,9 @@ def markdown_to_html(markdown: str, title: str = "report") -> str:
             para.append(stripped)
         k += 1
     flush()
+    toc = table_of_contents(headings)
+    at = 1 if out and headings and headings[0].level == 1 and out[0].startswith("<h1 ") else 0
+    out.insert(at, toc)
     return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
             + "\n".join(out) + "\n</body></html>\n")

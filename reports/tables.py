@@ -1,8 +1,10 @@
-"""Aggregated tables as Markdown, CSV and LaTeX (booktabs), best value per row group in bold.
+"""Tables as Markdown, CSV and LaTeX (booktabs), best value per row group in bold.
 
 `aggregate` reduces the trials of each group to a centre and a spread: mean and standard
 deviation, or median and inter-quartile range (the statistic is part of the table and stated
 in its caption). `Table.write` puts the three renderings side by side in a folder.
+`TextTable` is a table whose cells are already text (the benchmark table of
+`reports.benchmark`, blocks of rows per data set), with the same three renderings.
 """
 
 from __future__ import annotations
@@ -186,3 +188,68 @@ def aggregate(
     full = f"{caption} Cells: {what} over trials (n per row); best value in bold" + (
         f" within each {', '.join(bold_within)}." if bold_within else " per column.")
     return Table(name, full, tuple(keys), tuple(columns), result, tuple(bold_within))
+
+
+@dataclass(frozen=True)
+class TextTable:
+    """A table of finished text cells, in blocks of rows (a `\\midrule` between blocks in
+    LaTeX), with the numbers behind it as the CSV."""
+
+    name: str
+    """File stem (`NAME.md`, `.csv`, `.tex`)."""
+    caption: str
+    """Caption: what the cells are, their statistic, what is bold."""
+    header: tuple[str, ...]
+    """Column titles, with units."""
+    cells: tuple[tuple[str, ...], ...]
+    """Rows of cell text ("" for a cell left empty, such as a block's repeated key)."""
+    frame: pd.DataFrame
+    """The values behind the cells, one row per table row (what `NAME.csv` holds)."""
+    bold: frozenset[tuple[int, int]] = frozenset()
+    """(row, column) of the cells shown in bold."""
+    block_starts: tuple[int, ...] = ()
+    """Rows that start a new block (other than row 0)."""
+    align: str = ""
+    """LaTeX column alignment ("l" for every column when empty)."""
+
+    def __post_init__(self) -> None:
+        if any(len(r) != len(self.header) for r in self.cells):
+            raise ValueError(f"table {self.name}: every row needs {len(self.header)} cells")
+        if self.align and len(self.align) != len(self.header):
+            raise ValueError(f"table {self.name}: align needs {len(self.header)} letters")
+
+    def markdown(self) -> str:
+        lines = ["| " + " | ".join(md_cell(h) for h in self.header) + " |",
+                 "|" + "---|" * len(self.header)]
+        for r, row in enumerate(self.cells):
+            shown = [(f"**{c}**" if (r, k) in self.bold and c else c) for k, c in enumerate(row)]
+            lines.append("| " + " | ".join(md_cell(c) for c in shown) + " |")
+        return "\n".join(lines) + "\n"
+
+    def latex(self) -> str:
+        align = self.align or "l" * len(self.header)
+        lines = [
+            r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex(self.caption)}}}",
+            rf"\label{{tab:{self.name}}}", rf"\begin{{tabular}}{{{align}}}", r"\toprule",
+            " & ".join(_tex(h) for h in self.header) + r" \\", r"\midrule",
+        ]
+        for r, row in enumerate(self.cells):
+            if r in self.block_starts and r > 0:
+                lines.append(r"\midrule")
+            cells = [_tex(c) for c in row]
+            lines.append(" & ".join(rf"\textbf{{{c}}}" if (r, k) in self.bold and c else c
+                                    for k, c in enumerate(cells)) + r" \\")
+        lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+        return "\n".join(lines) + "\n"
+
+    def write(self, folder: Path) -> list[Path]:
+        """`NAME.md` (caption + table), `NAME.csv` (the values) and `NAME.tex`."""
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for ext, text in (("md", f"{self.caption}\n\n{self.markdown()}"),
+                          ("csv", self.frame.to_csv(index=False)), ("tex", self.latex())):
+            p = folder / f"{self.name}.{ext}"
+            with atomic_write(p) as fh:
+                fh.write(text)
+            paths.append(p)
+        return paths

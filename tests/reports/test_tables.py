@@ -55,3 +55,34 @@ def test_higher_is_better_columns_bold_the_maximum():
     t = aggregate(f, ["method"], [Column("recall", "recall", better="higher")], "r", "C.",
                   "median")
     assert list(t.best_mask(t.columns[0])) == [True, False]
+
+
+def text_table():
+    from reports.tables import TextTable
+
+    values = pd.DataFrame({"graph": ["g", "g", "h"], "method": ["a", "b", "a"],
+                           "x": [1.0, 2.0, 3.0]})
+    return TextTable("t_text", "Cap 5%.", ("data set", "method", "x [m]"),
+                     (("g", "a", "1"), ("", "b|c", "2"), ("h", "a", "3")), values,
+                     frozenset({(0, 2), (2, 2)}), (0, 2), align="llr")
+
+
+def test_text_table_renders_blocks_and_bold_cells_in_every_format(tmp_path):
+    t = text_table()
+    md = t.markdown().splitlines()
+    assert md[0] == "| data set | method | x [m] |" and len(md) == 5
+    assert md[2] == "| g | a | **1** |" and md[3] == r"|  | b\|c | 2 |"
+    tex = t.latex()
+    assert tex.count(r"\midrule") == 2  # after the header, and between the two blocks
+    assert tex.count(r"\textbf{") == 2 and r"Cap 5\%." in tex and r"\begin{tabular}{llr}" in tex
+    assert tex.index(r"\textbf{1}") < tex.rindex(r"\midrule") < tex.index(r"\textbf{3}")
+    paths = t.write(tmp_path)
+    assert [p.name for p in paths] == ["t_text.md", "t_text.csv", "t_text.tex"]
+    assert pd.read_csv(paths[1])["x"].tolist() == [1.0, 2.0, 3.0]
+
+
+def test_text_table_refuses_rows_of_the_wrong_width():
+    from reports.tables import TextTable
+
+    with pytest.raises(ValueError, match="3 cells"):
+        TextTable("t", "c", ("a", "b", "c"), (("1", "2"),), pd.DataFrame())

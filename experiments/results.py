@@ -69,7 +69,7 @@ from linslam.errors import InputError
 from linslam.io.atomic import atomic_write
 
 SECTIONS = ("reproduce", "ablate-thresholds", "ablate-gps-triangles", "knobs", "noise",
-            "outliers", "scaling", "initialization", "real")
+            "outliers", "scaling", "initialization", "real", "ladder")
 """Report section kinds a config may name (the `section` of spec.json and of every row); each
 has its builder and title in `reports.sections.CATALOGUE`, which names exactly these."""
 

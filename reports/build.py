@@ -204,6 +204,11 @@ def build_report(results_dir: str | Path, report_dir: str | Path,
     verdicts = claims_json(claims) if claims else {}
     if verdicts:
         md += ["## Claims", claims_table(verdicts)]
+    from reports.glossary import glossary, glossary_block  # every label, beside the claims
+
+    labels = glossary([results.rows for results, _ in sections])
+    if labels:
+        md += ["## Method labels", glossary_block(labels)]
     for results, sec in sections:
         md.append(f"## {one_line(sec.title)}")
         if results.description:

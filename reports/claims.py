@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
 
@@ -25,6 +25,8 @@ import pandas as pd
 from reports.data import with_shown_figures
 from reports.stats import (
     CONFIDENCE,
+    MIN_PAIRS,
+    MIN_SLOPE_TRIALS,
     Interval,
     Verdict,
     above_threshold,
@@ -44,7 +46,9 @@ C1_TIME_RATIO = 1.0
 C1_ACCURACY_FACTOR = 1.5
 #: C2: the EKF's cost "grows rapidly" when its log-log time slope is at least this ...
 C2_MIN_SLOPE = 1.5
-#: ... and exceeds every other method's slope by at least this
+#: C2: the EKF's memory "grows rapidly" when its log-log memory slope is at least this ...
+C2_MIN_MEMORY_SLOPE = 1.5
+#: ... and each of its slopes exceeds every other method's by at least this
 C2_MIN_MARGIN = 0.5
 #: C3, C4: the median paired ATE ratio (with / without) must be below this
 PAIRED_MEDIAN_RATIO = 0.9
@@ -73,7 +77,9 @@ class Level:
     note: str = ""
     """Why there is no verdict, or what else the verdict rests on."""
     extra: dict[str, Any] = field(default_factory=dict)
-    """Claim-specific detail: C1 `accuracy`, C2 `slopes`, C4 `policies`, C5 `graphs`."""
+    """Claim-specific detail: C1 `accuracy`, `peer`, `peers`, `choice`, `lago`; C2 `slopes`,
+    `time_verdict`, `memory`; C4 `policies`; C5 `graphs` (with each graph's `control` and
+    `floor`)."""
 
     def to_json(self) -> dict[str, Any]:
         """Strict-JSON fields (NaN as null)."""
@@ -221,12 +227,33 @@ def _interval_rule(what: str) -> str:
 
 C1_HYPOTHESIS = ("The linear back-end is faster than nonlinear optimisation (GTSAM LM), at "
                  "comparable accuracy.")
+#: C1: the LM pipelines the preset is judged against (labels of the c1 part): LM from its
+#: default start (the spanning tree; the odometry chain on generated graphs), LM from LAGO
+#: (conditional diagonalisation) and Shonan + LM
+C1_PIPELINES = ("gtsam-lm", "gtsam-lm-lago", "shonan+lm")
+#: C1: the pipeline a user gets without tuning, always reported beside the chosen one
+C1_DEFAULT = "gtsam-lm"
+#: C1: LAGO's settings (marginal diagonalisation = the default, conditional), reported beside
+C1_LAGO = ("lago", "lago-conditional")
+#: C1: on graphs without a truth, the preset's median f/f* must be below this; a peer setting
+#: counts as accurate when its median f/f* is at most this
+C1_MAX_F_RATIO = 1.01
+
+_C1_PICK = (
+    f"the peer is the LM pipeline a user would pick among {', '.join(C1_PIPELINES)}: of those "
+    f"that solved every (graph, seed) of the part, the fastest (median first-call time over "
+    f"the shared pairs) whose median f/f* is at most {C1_MAX_F_RATIO}, else the one with the "
+    f"lowest median f/f* (without f/f*: {C1_DEFAULT}); the default {C1_DEFAULT} and the other "
+    f"pipelines are judged the same way beside it, and LAGO ({' / '.join(C1_LAGO)}) is picked "
+    "by the same rule and compared beside, outside the verdict")
 C1_RULE = _interval_rule(
-    "Per (graph, seed), time ratio = time(preset) / time(gtsam-lm) (setup + solve: the first "
-    "call after a warm-up, time.first_s, or total_s untimed) and ATE ratio = ATE(preset) / "
-    f"ATE(gtsam-lm) against the truth, pooled over graphs; thresholds {C1_TIME_RATIO} for time "
-    f"and {C1_ACCURACY_FACTOR} for ATE, and the claim needs both (not supported when either "
-    "lies above)")
+    "Per (graph, seed), time ratio = time(preset) / time(peer) (setup + solve: the first call "
+    "after a warm-up, time.first_s, or total_s untimed), pooled over generated and real graphs; "
+    "on generated graphs ATE ratio = ATE(preset) / ATE(peer) against the truth; on graphs "
+    "without a truth (real files) the preset's f/f* against the best-known optimum (its ATE "
+    f"against the optimum beside); thresholds {C1_TIME_RATIO} for time, {C1_ACCURACY_FACTOR} "
+    f"for the ATE ratio and {C1_MAX_F_RATIO} for f/f*, and the claim needs time and every "
+    f"accuracy part that has data (not supported when any lies above); {_C1_PICK}")
 
 
 def _combine(*verdicts: Verdict) -> Verdict:
@@ -238,40 +265,161 @@ def _combine(*verdicts: Verdict) -> Verdict:
     return "not supported" if "not supported" in verdicts else "inconclusive"
 
 
-def _c1_level(rows: pd.DataFrame, preset: str) -> Level:
-    missing = _missing(rows, [(preset, preset), ("gtsam-lm", None)])
+def _numeric(rows: pd.DataFrame, col: str) -> pd.Series:
+    if col not in rows:
+        return pd.Series(np.nan, index=rows.index, dtype="float64")
+    return pd.to_numeric(rows[col], errors="coerce").astype("float64")
+
+
+def _has_truth(rows: pd.DataFrame) -> pd.Series:
+    """Which rows were scored against a truth (`reference` "truth"; without the column, those
+    with an ATE)."""
+    if "reference" in rows:
+        return (rows["reference"].astype(object) == "truth").astype(bool)
+    return _numeric(rows, "ate_rmse").notna()
+
+
+def with_accuracy_columns(rows: pd.DataFrame) -> pd.DataFrame:
+    """`rows` with `ate_truth` (ATE against the truth, rows that have one) and `ate_optimum`
+    (ATE against the best-known optimum: `opt_ate_rmse` beside a truth, else `ate_rmse` of
+    rows scored against the optimum) (a copy)."""
+    truth = _has_truth(rows)
+    ate = _numeric(rows, "ate_rmse")
+    reference = (rows["reference"].astype(object) if "reference" in rows
+                 else pd.Series(None, index=rows.index, dtype=object))
+    out = rows.copy()
+    out["ate_truth"] = ate.where(truth)
+    out["ate_optimum"] = _numeric(rows, "opt_ate_rmse").fillna(
+        ate.where(reference == "optimum"))
+    return out
+
+
+def _interval_json(iv: Interval, verdict: Verdict | None = None,
+                   threshold: float = float("nan")) -> dict[str, Any]:
+    """An interval as the fields of a level (without a verdict: a figure beside the rule)."""
+    out: dict[str, Any] = {"n_pairs": iv.n, "statistic": iv.statistic, "ci_low": iv.low,
+                           "ci_high": iv.high}
+    if verdict is not None:
+        out.update(verdict=verdict, threshold=threshold)
+    return out
+
+
+def best_setting(rows: pd.DataFrame, labels: tuple[str, ...], default: str
+                 ) -> tuple[str | None, dict[str, dict[str, Any]]]:
+    """The label a user would pick among `labels` (the rule in `C1_RULE`) and, per label
+    present, what the pick rests on: complete (solved every (graph, seed) any of them was run
+    on), median time over the pairs the complete ones share, median f/f*, accurate."""
+    present = [lab for lab in labels if (rows["method"] == lab).any()]
+    if not present:
+        return None, {}
+    ok = with_shown_figures(_ok(rows))
+    keys = ["graph", "seed"]
+    asked = set(map(tuple, rows[rows["method"].isin(present)][keys].to_numpy().tolist()))
+    solved = {lab: set(map(tuple, ok[(ok["method"] == lab) & ok["time_s"].notna()][keys]
+                           .to_numpy().tolist())) for lab in present}
+    complete = [lab for lab in present if solved[lab] >= asked]
+    shared = set.intersection(*(solved[lab] for lab in complete)) if complete else set()
+    facts: dict[str, dict[str, Any]] = {}
+    for lab in present:
+        sel = ok[ok["method"] == lab]
+        on_shared = sel[[tuple(k) in shared for k in sel[keys].to_numpy().tolist()]]
+        f_ratio = _numeric(sel, "f_ratio").dropna()
+        med_f = float(f_ratio.median()) if len(f_ratio) else float("nan")
+        facts[lab] = {"complete": lab in complete,
+                      "median_time_s": float(on_shared["time_s"].median())
+                      if len(on_shared) else float("nan"),
+                      "median_f_ratio": med_f,
+                      "accurate": bool(med_f <= C1_MAX_F_RATIO)}
+    accurate = [lab for lab in complete if facts[lab]["accurate"]]
+    if accurate:
+        return min(accurate, key=lambda lab: facts[lab]["median_time_s"]), facts
+    rated = [lab for lab in complete if math.isfinite(facts[lab]["median_f_ratio"])]
+    if rated:
+        return min(rated, key=lambda lab: facts[lab]["median_f_ratio"]), facts
+    return (default if default in present else (complete or present)[0]), facts
+
+
+def _c1_level(rows: pd.DataFrame, preset: str, peer: str) -> Level:
+    missing = _missing(rows, [(preset, preset), (peer, None)])
     if missing:
-        return no_data(preset, missing, C1_TIME_RATIO)
-    time = median_interval(paired_ratios(rows, preset, "gtsam-lm", "time_s", with_preset=preset))
-    ate = median_interval(paired_ratios(rows, preset, "gtsam-lm", "ate_rmse",
+        return no_data(preset, missing, C1_TIME_RATIO, peer=peer)
+    rows = with_accuracy_columns(rows)
+    truth = _has_truth(rows)
+    time = median_interval(paired_ratios(rows, preset, peer, "time_s", with_preset=preset))
+    ate = median_interval(paired_ratios(rows[truth], preset, peer, "ate_truth",
                                         with_preset=preset))
-    if time.n == 0 or ate.n == 0:
-        return no_data(preset, "no (graph, seed) where both it and gtsam-lm have a value",
-                       C1_TIME_RATIO)
-    verdict = _combine(below_threshold(time, C1_TIME_RATIO),
-                       below_threshold(ate, C1_ACCURACY_FACTOR))
-    accuracy = {"verdict": below_threshold(ate, C1_ACCURACY_FACTOR), "n_pairs": ate.n,
-                "statistic": ate.statistic, "ci_low": ate.low, "ci_high": ate.high,
-                "threshold": C1_ACCURACY_FACTOR}
-    note = f"ATE ratio {interval_text(ate.statistic, ate.low, ate.high)}"
-    return _level(time, verdict, preset, C1_TIME_RATIO, note, accuracy=accuracy)
+    mine = _trials_of(rows[~truth], preset, preset)
+    f_ratio = median_interval(_numeric(mine, "f_ratio"))
+    ate_optimum = median_interval(_numeric(mine, "ate_optimum"))
+    if time.n == 0 or ate.n + f_ratio.n == 0:
+        return no_data(preset, f"no (graph, seed) where both it and {peer} have a time and an "
+                       "accuracy", C1_TIME_RATIO, peer=peer)
+    parts = [below_threshold(time, C1_TIME_RATIO)]
+    accuracy: dict[str, Any] = {}
+    if ate.n:
+        parts.append(below_threshold(ate, C1_ACCURACY_FACTOR))
+        accuracy["generated"] = _interval_json(ate, parts[-1], C1_ACCURACY_FACTOR)
+    if f_ratio.n:
+        parts.append(below_threshold(f_ratio, C1_MAX_F_RATIO))
+        accuracy["real"] = _interval_json(f_ratio, parts[-1], C1_MAX_F_RATIO)
+        accuracy["real_ate_optimum"] = _interval_json(ate_optimum)  # beside, no threshold
+    note = f"against {peer}" + "".join(
+        f"; {what} {interval_text(iv.statistic, iv.low, iv.high)}"
+        for what, iv in (("ATE ratio (generated)", ate), ("f/f* (real)", f_ratio),
+                         ("ATE against the optimum (real) [m]", ate_optimum)) if iv.n)
+    return _level(time, _combine(*parts), preset, C1_TIME_RATIO, note, accuracy=accuracy,
+                  peer=peer)
+
+
+def _beside(level: Level) -> dict[str, Any]:
+    """A peer's level as the C1 level's `peers` entry (its own fields, no nested peers)."""
+    out = level.to_json()
+    out.pop("peers", None)
+    return out
 
 
 def judge_c1(rows: pd.DataFrame) -> Claim:
     ok = with_shown_figures(_ok(rows))
-    levels = {name: with_leave_one_out(ok, partial(_c1_level, preset=preset))
-              for name, preset in LEVELS.items()}
-    return Claim("C1", C1_HYPOTHESIS, C1_RULE, levels, "statistic: median time ratio")
+    peer, choice = best_setting(rows, C1_PIPELINES, C1_DEFAULT)
+    lago, lago_choice = best_setting(rows, C1_LAGO, C1_LAGO[0])
+    levels = {}
+    for name, preset in LEVELS.items():
+        if peer is None:
+            levels[name] = no_data(preset, "no trials of " + ", ".join(
+                f"`{p}`" for p in C1_PIPELINES) + " in the part", C1_TIME_RATIO)
+            continue
+        level = with_leave_one_out(ok, partial(_c1_level, preset=preset, peer=peer))
+        others = {p: _beside(with_leave_one_out(ok, partial(_c1_level, preset=preset, peer=p)))
+                  for p in C1_PIPELINES if p != peer and choice.get(p)}
+        lago_level = (_beside(_c1_level(ok, preset, lago)) if lago is not None else None)
+        beside = "; ".join(f"vs {p}: {v['verdict']}, time ratio "
+                           f"{interval_text(v['statistic'], v['ci_low'], v['ci_high'])}"
+                           for p, v in others.items())
+        if lago_level is not None:
+            beside += ("; " if beside else "") + (
+                f"vs {lago} (LAGO's pick, outside the verdict): time ratio " + interval_text(
+                    lago_level["statistic"], lago_level["ci_low"], lago_level["ci_high"]))
+        note = level.note + (f" (the rule's pick; default {C1_DEFAULT})"
+                             if peer != C1_DEFAULT else " (the rule's pick, also the default)")
+        levels[name] = replace(level, note=note + (f"; {beside}" if beside else ""),
+                               extra={**level.extra, "peers": others, "choice": choice,
+                                      "lago": {"pick": lago, "choice": lago_choice,
+                                               "level": lago_level}})
+    return Claim("C1", C1_HYPOTHESIS, C1_RULE, levels,
+                 "statistic: median time ratio against the chosen LM pipeline")
 
 
 C2_HYPOTHESIS = "The EKF's cost grows rapidly with the map (time and memory against poses)."
 C2_RULE = (
-    "Least-squares slope of log(time: time.first_s, or total_s untimed) on log(poses) over the "
-    f"trials of each method, with its {_CI} t-interval; threshold = the larger of "
-    f"{C2_MIN_SLOPE} and the steepest other method's slope + {C2_MIN_MARGIN} (other methods: the "
-    "level's preset and the non-linear solvers); supported when the EKF's interval lies above "
-    "the threshold, not supported when it lies below, inconclusive otherwise or with fewer "
-    "than 3 trials"
+    "Least-squares slopes of log(time: time.first_s, or total_s untimed) and of log(memory: the "
+    "first call's peak resident memory above the level just before it, solve_rss_mb) on "
+    f"log(poses) over the trials of each method, each with its {_CI} t-interval; per figure, "
+    f"threshold = the larger of {C2_MIN_SLOPE} (time) or {C2_MIN_MEMORY_SLOPE} (memory) and the "
+    f"steepest other method's slope + {C2_MIN_MARGIN} (other methods: the level's preset and "
+    "the non-linear solvers); a figure is supported when the EKF's interval lies above its "
+    "threshold, not supported when it lies below, inconclusive otherwise or with fewer than "
+    f"{MIN_SLOPE_TRIALS} trials; the claim needs both (not supported when either is; without "
+    "memory readings, inconclusive at best)"
 )
 
 
@@ -288,39 +436,56 @@ def slopes(rows: pd.DataFrame, col: str) -> dict[str, float]:
 
 def _trial_slope(rows: pd.DataFrame, col: str) -> Interval:
     return slope_interval(pd.to_numeric(rows["poses"], errors="coerce"),
-                          pd.to_numeric(rows[col], errors="coerce"))
+                          _numeric(rows, col))
 
 
-def _c2_level(rows: pd.DataFrame, preset: str) -> Level:
+def _c2_figure(rows: pd.DataFrame, preset: str, col: str, floor: float
+               ) -> tuple[Interval, Verdict, float, str, dict[str, float]]:
+    """The EKF's slope of `col`, its verdict, threshold, steepest other method and all slopes
+    ("no data" when the EKF or the preset lacks two sizes)."""
     other_linear = {p for p in LEVELS.values() if p != preset}
-    missing = _missing(rows, [("ekf", None), (preset, preset)])
-    if missing:
-        return no_data(preset, missing)
-    presets = _preset(rows)
-    ekf = _trial_slope(rows[rows["method"] == "ekf"], "time_s")
-    others = {str(m): _trial_slope(g, "time_s").statistic
-              for m, g in rows[(rows["method"] != "ekf") & ~presets.isin(other_linear)
+    ekf = _trial_slope(rows[rows["method"] == "ekf"], col)
+    others = {str(m): _trial_slope(g, col).statistic
+              for m, g in rows[(rows["method"] != "ekf") & ~_preset(rows).isin(other_linear)
                                ].groupby("method", sort=False)}
     others = {m: s for m, s in others.items() if np.isfinite(s)}
     if not np.isfinite(ekf.statistic) or preset not in others:
-        return no_data(preset, "need the EKF and the preset at two or more sizes")
+        return ekf, "no data", float("nan"), "", {"ekf": ekf.statistic, **others}
     steepest = max(others, key=lambda m: others[m])
-    threshold = max(C2_MIN_SLOPE, others[steepest] + C2_MIN_MARGIN)
-    slopes_all = {"ekf": ekf.statistic, **others}
-    return _level(ekf, above_threshold(ekf, threshold), preset, threshold,
-                  f"steepest other: {steepest} {others[steepest]:.2f}", slopes=slopes_all)
+    threshold = max(floor, others[steepest] + C2_MIN_MARGIN)
+    return (ekf, above_threshold(ekf, threshold), threshold,
+            f"{steepest} {others[steepest]:.2f}", {"ekf": ekf.statistic, **others})
+
+
+def _c2_level(rows: pd.DataFrame, preset: str) -> Level:
+    missing = _missing(rows, [("ekf", None), (preset, preset)])
+    if missing:
+        return no_data(preset, missing)
+    ekf, verdict, threshold, steepest, time_slopes = _c2_figure(rows, preset, "time_s",
+                                                                C2_MIN_SLOPE)
+    if verdict == "no data":
+        return no_data(preset, "need the EKF and the preset at two or more sizes")
+    mem, mem_verdict, mem_threshold, mem_steepest, mem_slopes = _c2_figure(
+        rows, preset, "memory_mb", C2_MIN_MEMORY_SLOPE)
+    if mem_verdict == "no data":
+        combined: Verdict = "not supported" if verdict == "not supported" else "inconclusive"
+        mem_note = "no memory slope of the EKF and the preset (memory readings missing)"
+    else:
+        combined = _combine(verdict, mem_verdict)
+        mem_note = (f"memory slope {interval_text(mem.statistic, mem.low, mem.high)} against "
+                    f"{mem_threshold:.3g} ({mem_verdict}; steepest other: {mem_steepest})")
+    memory = {**_interval_json(mem, mem_verdict, mem_threshold), "slopes": mem_slopes}
+    return _level(ekf, combined, preset, threshold,
+                  f"time: {verdict}, steepest other {steepest}; {mem_note}",
+                  slopes=time_slopes, time_verdict=verdict, memory=memory)
 
 
 def judge_c2(rows: pd.DataFrame) -> Claim:
     ok = with_shown_figures(_ok(rows))
     levels = {name: with_leave_one_out(ok, partial(_c2_level, preset=preset))
               for name, preset in LEVELS.items()}
-    mem = {k: v for k, v in slopes(ok, "memory_mb").items() if np.isfinite(v)}
-    ev = "statistic: the EKF's time slope"
-    if mem:
-        ev += "; memory slopes (per-size medians) " + ", ".join(f"{k} {v:.2f}"
-                                                                for k, v in mem.items())
-    return Claim("C2", C2_HYPOTHESIS, C2_RULE, levels, ev)
+    return Claim("C2", C2_HYPOTHESIS, C2_RULE, levels,
+                 "statistic: the EKF's time slope; its memory slope in the note")
 
 
 def _paired_level(rows: pd.DataFrame, preset: str, with_label: str,
@@ -375,8 +540,11 @@ C4_METHODS = {"paper": ("linear-paper-removal", "linear-paper-plain"),
               "improved": ("linear-removal", "linear-plain")}
 C4_WITH, C4_WITHOUT = C4_METHODS["improved"]
 C4_POLICY = "graph.outlier_policy"
+#: the outlier policies C4 is judged on one by one (each "no data" when the part lacks it)
+C4_POLICIES = ("random", "local", "group", "local-group")
 C4_RULE = _paired_rule("preset with outlier removal", "the same without") + (
-    ", graphs with injected outliers only, over all policies and per policy; methods "
+    ", graphs with injected outliers only, over all policies and per policy (each of "
+    f"{', '.join(C4_POLICIES)} judged alone: no data when the part lacks it); methods "
     f"{', '.join(f'{w} / {wo}' for w, wo in C4_METHODS.values())}")
 
 
@@ -389,13 +557,17 @@ def judge_c4(rows: pd.DataFrame) -> Claim:
     levels = _judge_paired(ok, C4_METHODS)
     policy = (ok[C4_POLICY].astype(object).where(ok[C4_POLICY].notna(), "unspecified")
               if C4_POLICY in ok else pd.Series("unspecified", index=ok.index, dtype=object))
+    names = list(C4_POLICIES) + [str(p) for p in dict.fromkeys(policy)
+                                 if str(p) not in C4_POLICIES]
     for name, level in levels.items():
-        per_policy = {str(p): _judge_paired(group, {name: C4_METHODS[name]})[name].to_json()
-                      for p, group in ok.groupby(policy, sort=False)}
-        levels[name] = Level(level.verdict, level.preset, level.n_pairs, level.statistic,
-                             level.ci_low, level.ci_high, level.threshold,
-                             level.survives_leave_one_out, level.note,
-                             {**level.extra, "policies": per_policy})
+        per_policy = {p: _judge_paired(ok[policy.astype(str) == p], {name: C4_METHODS[name]}
+                                       )[name] for p in names}
+        note = "; ".join(f"{p}: {lv.verdict}" for p, lv in per_policy.items())
+        levels[name] = replace(level, note=(level.note + "; " if level.note else "")
+                               + f"per policy {note}",
+                               extra={**level.extra,
+                                      "policies": {p: lv.to_json()
+                                                   for p, lv in per_policy.items()}})
     return Claim("C4", C4_HYPOTHESIS, C4_RULE, levels)
 
 
@@ -403,13 +575,17 @@ C5_HYPOTHESIS = "The quartic J recovers the map scale (against rho fixed at 1)."
 #: method labels per level: (rho from J, the rho = 1 control: scale_terms = none)
 C5_METHODS = {"paper": ("linear-paper", "linear-rho1"),
               "improved": ("linear-best", "linear-best-rho1")}
+#: C5: the floor beside the verdict: the Sim(2) scale error of the optimum LM reaches (the best
+#: Sim(2) scale an estimate of these measurements gets)
+C5_FLOOR = "gtsam-lm"
 C5_RULE = (
     f"Per graph, the median over seeds of the Sim(2) scale error |s - 1| of the preset with rho "
     f"from J, with its {_CI} bootstrap interval; supported when the interval lies below "
     f"{C5_MAX_SCALE_ERROR:.0%} on every graph, not supported when it lies above on more than "
-    "half of the graphs, inconclusive otherwise (a graph with fewer than 2 seeds is "
+    f"half of the graphs, inconclusive otherwise (a graph with fewer than {MIN_PAIRS} seeds is "
     "inconclusive); the statistic is the worst graph's, and the rho = 1 control (methods "
-    f"{', '.join(f'{j} / {one}' for j, one in C5_METHODS.values())}) is reported beside"
+    f"{', '.join(f'{j} / {one}' for j, one in C5_METHODS.values())}) and the floor, "
+    f"{C5_FLOOR}'s median scale error per graph (the best Sim(2) scale), are reported beside"
 )
 
 
@@ -423,13 +599,16 @@ def _c5_level(rows: pd.DataFrame, preset: str, j_label: str, control_label: str)
         j = pd.to_numeric(_trials_of(sel, j_label, preset)["scale_error"], errors="coerce")
         one = pd.to_numeric(_trials_of(sel, control_label, preset)["scale_error"],
                             errors="coerce").dropna()
+        floor = pd.to_numeric(_trials_of(sel, C5_FLOOR, None)["scale_error"],
+                              errors="coerce").dropna()
         iv = median_interval(j)
         if iv.n == 0:
             continue
         intervals[str(g)] = iv
         graphs[str(g)] = {"verdict": below_threshold(iv, C5_MAX_SCALE_ERROR), "n_pairs": iv.n,
                           "statistic": iv.statistic, "ci_low": iv.low, "ci_high": iv.high,
-                          "control": float(one.median()) if len(one) else float("nan")}
+                          "control": float(one.median()) if len(one) else float("nan"),
+                          "floor": float(floor.median()) if len(floor) else float("nan")}
     if not intervals:
         return no_data(preset, "no scale error of J", C5_MAX_SCALE_ERROR)
     per_graph = [g["verdict"] for g in graphs.values()]
@@ -441,8 +620,11 @@ def _c5_level(rows: pd.DataFrame, preset: str, j_label: str, control_label: str)
     w = intervals[worst]
     control = ", ".join(f"{g} {v['control']:.3g}" for g, v in graphs.items()
                         if math.isfinite(v["control"]))
-    note = f"worst graph {worst}" + (f"; rho = 1 control medians: {control}" if control else
-                                     f"; no {control_label} control")
+    floors = ", ".join(f"{g} {v['floor']:.3g}" for g, v in graphs.items()
+                       if math.isfinite(v["floor"]))
+    note = (f"worst graph {worst}" + (f"; rho = 1 control medians: {control}" if control else
+                                      f"; no {control_label} control")
+            + (f"; floor ({C5_FLOOR}) medians: {floors}" if floors else f"; no {C5_FLOOR} floor"))
     return Level(verdict, preset, n, w.statistic, w.low, w.high, C5_MAX_SCALE_ERROR, None, note,
                  {"graphs": graphs})
 

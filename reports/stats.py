@@ -24,6 +24,8 @@ BOOTSTRAP_SEED = 20_220_522
 """Seed of the bootstrap's generator (fixed: the report is reproducible)."""
 MIN_PAIRS = 2
 """Fewer values than this give an interval no verdict can rest on."""
+MIN_SLOPE_TRIALS = 3
+"""Fewer trials than this give a slope without a t-interval (no degree of freedom left)."""
 _MAX_DRAWN = 4_000_000
 """Resampled values held at once (the bootstrap runs in chunks of resamples)."""
 
@@ -72,7 +74,7 @@ def slope_interval(x: npt.ArrayLike, y: npt.ArrayLike,
         return Interval(n, float("nan"), float("nan"), float("nan"))
     fit = stats.linregress(lx, ly)
     slope = float(fit.slope)
-    if n < 3:
+    if n < MIN_SLOPE_TRIALS:
         return Interval(n, slope, float("nan"), float("nan"))
     half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 2)) * float(fit.stderr)
     return Interval(n, slope, slope - half, slope + half)

@@ -134,7 +134,8 @@ def _ladder(rungs: tuple[str, ...], marker: str) -> dict[str, Style]:
 
 # experiments/configs/ladder.toml: each part a ladder of cumulative improvements
 REGISTRY.update(_ladder(("r0-paper", "r1+division-free", "r2+propagated-variances", "r3+L300",
-                         "r4+position-solve", "r5+heading-solve", "r6+gauss-newton-step"), "h"))
+                         "r4+position-solve", "r5+heading-solve", "r6+local-anchors",
+                         "r7+gauss-newton-step"), "h"))
 REGISTRY.update(_ladder(("g0-paper-triangles", "g1+absolute-rows", "g2+linear-best"), "d"))
 REGISTRY.update(_ladder(("o0-no-removal", "o1-paper-removal", "o2+longer-paths",
                          "o3+verification", "o4+iqr-floor", "o5+repeated-passes",

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from reports.sections import knobs, reproduce, studies
+from reports.sections import knobs, ladder, real, reproduce, studies
 from reports.sections.common import Context, Section
 
 Builder = Callable[[Context, str], Section]
@@ -40,7 +40,8 @@ CATALOGUE: dict[str, Entry] = {
     "scaling": Entry(studies.scaling, "Scaling: time and memory against poses"),
     "initialization": Entry(studies.initialization,
                             "Initialization of Levenberg-Marquardt (beyond the paper)"),
-    "real": Entry(studies.real, "Real data sets against their best-known optimum"),
+    "real": Entry(real.build, "Real data sets against their best-known optimum"),
+    "ladder": Entry(ladder.build, "Attribution ladder: from the paper's method to linear-best"),
 }
 """Section kind -> builder and title, in report order; any other kind (or none) is built by
 `studies.generic` under the title "Experiment NAME", after every catalogued kind."""

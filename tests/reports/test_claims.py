@@ -61,8 +61,10 @@ def test_c1_accuracy_is_stated_beside_the_time_ratio():
     level = claims.judge_c1(c1_rows(0.5, 0.2, 0.12)).levels["improved"]
     assert level.n_pairs == 6 and level.threshold == claims.C1_TIME_RATIO
     assert level.ci_high < 1 and level.statistic == pytest.approx(0.5, rel=0.02)
-    assert level.extra["accuracy"]["statistic"] == pytest.approx(1.2, rel=0.02)
-    assert level.extra["accuracy"]["threshold"] == claims.C1_ACCURACY_FACTOR
+    accuracy = level.extra["accuracy"]["generated"]
+    assert accuracy["statistic"] == pytest.approx(1.2, rel=0.02)
+    assert accuracy["threshold"] == claims.C1_ACCURACY_FACTOR
+    assert "real" not in level.extra["accuracy"]  # no graph without a truth
 
 
 def test_the_paper_is_never_credited_with_linear_best():
@@ -79,27 +81,31 @@ def test_c1_judges_the_first_call_when_the_trials_were_timed():
     assert claims.judge_c1(frame).levels["improved"].verdict == "supported"
 
 
-def c2_rows(ekf_exponent, seeds=(0,), noise=0.0, paper=False):
+def c2_rows(ekf_exponent, seeds=(0,), noise=0.0, paper=False, ekf_memory=2.0, memory=True):
     rng = np.random.default_rng(0)
     out = []
     for k in (100, 200, 400, 800):
         for seed in seeds:
             jitter = float(np.exp(rng.normal(0, noise))) if noise else 1.0
             out += [dict(graph=f"m/n={k}", seed=seed, poses=k, method="ekf",
-                         total_s=1e-6 * k**ekf_exponent * jitter),
+                         total_s=1e-6 * k**ekf_exponent * jitter,
+                         solve_rss_mb=1e-4 * k**ekf_memory),
                     dict(graph=f"m/n={k}", seed=seed, poses=k, method="gtsam-lm",
-                         total_s=1e-4 * k),
+                         total_s=1e-4 * k, solve_rss_mb=1e-2 * k),
                     dict(graph=f"m/n={k}", seed=seed, poses=k, method="linear-best",
-                         total_s=1e-5 * k)]
+                         total_s=1e-5 * k, solve_rss_mb=1e-2 * k)]
             if paper:
                 out.append(dict(graph=f"m/n={k}", seed=seed, poses=k, method="linear-paper",
-                                total_s=1e-5 * k**1.2))
-    return rows(out)
+                                total_s=1e-5 * k**1.2, solve_rss_mb=1e-2 * k))
+    frame = rows(out)
+    return frame if memory else frame.drop(columns="solve_rss_mb")
 
 
 def test_c2_slopes_are_the_exponents():
     s = claims.slopes(c2_rows(2.5), "total_s")
     assert s["ekf"] == pytest.approx(2.5) and s["gtsam-lm"] == pytest.approx(1.0)
+    m = claims.slopes(c2_rows(2.5), "solve_rss_mb")
+    assert m["ekf"] == pytest.approx(2.0) and m["linear-best"] == pytest.approx(1.0)
 
 
 def test_c2_verdicts():
@@ -111,6 +117,25 @@ def test_c2_verdicts():
     assert level.threshold == pytest.approx(claims.C2_MIN_SLOPE)  # LM 1.0 + 0.5
     no_ekf = c2_rows(2.5)
     assert verdicts(claims.judge_c2(no_ekf[no_ekf["method"] != "ekf"])) == ("no data",) * 2
+
+
+def test_c2_needs_time_and_memory():
+    both = claims.judge_c2(c2_rows(2.5, ekf_memory=2.0)).levels["improved"]
+    assert both.verdict == "supported" and both.extra["memory"]["verdict"] == "supported"
+    assert both.extra["memory"]["statistic"] == pytest.approx(2.0)
+    assert both.extra["memory"]["threshold"] == pytest.approx(claims.C2_MIN_MEMORY_SLOPE)
+    # time grows fast, memory as fast as the others': not supported
+    flat = claims.judge_c2(c2_rows(2.5, ekf_memory=1.0)).levels["improved"]
+    assert flat.extra["time_verdict"] == "supported"
+    assert flat.extra["memory"]["verdict"] == "not supported" and flat.verdict == "not supported"
+    # memory grows fast, time does not: not supported
+    assert claims.judge_c2(c2_rows(0.8, ekf_memory=2.0)).levels["improved"].verdict \
+        == "not supported"
+    # no memory readings: at best inconclusive
+    unread = claims.judge_c2(c2_rows(2.5, memory=False)).levels["improved"]
+    assert unread.verdict == "inconclusive" and "memory" in unread.note
+    assert claims.judge_c2(c2_rows(0.8, memory=False)).levels["improved"].verdict \
+        == "not supported"
 
 
 def paired(with_label, without_label, ratios, preset="linear-best", **extra):
@@ -156,8 +181,9 @@ def test_c4_counts_graphs_with_outliers_only_and_per_policy():
     level = claims.judge_c4(pd.concat([random, group], ignore_index=True)).levels["improved"]
     assert level.n_pairs == 10
     policies = level.extra["policies"]
-    assert {p: v["verdict"] for p, v in policies.items()} == {"random": "supported",
-                                                              "group": "not supported"}
+    assert {p: v["verdict"] for p, v in policies.items()} == {
+        "random": "supported", "group": "not supported", "local": "no data",
+        "local-group": "no data"}
     assert all(FIELDS <= set(v) for v in policies.values())
 
 

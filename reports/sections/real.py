@@ -90,11 +90,11 @@ def _best_settings(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
             "Each baseline knob swept (one method's settings within a part): its default (the "
             "setting that leaves the method's registry default config unchanged) and the "
             f"setting the rule picks: {PICK_RULE}. Cells: medians over the setting's solved "
-            "trials (a generated graph has one graph per seed) of f/f*, of the ATE against "
-            "the optimum's poses after SE(2) alignment, and of the time (" + timing_note(ok)
-            + "; over the (graph, seed) pairs every complete setting solved, the pairs the "
-            "rule compares); graphs solved: graphs on which every seed was solved, of those "
-            "the knob was run on.",
+            "trials (a generated graph has one graph per seed) of f/f* and of the ATE against "
+            "the optimum's poses after SE(2) alignment; of the time over the (graph, seed) "
+            "pairs every setting that solved them all solved (the pairs the rule compares; "
+            f"{timing_note(ok)}); graphs solved: graphs on which every seed was solved, of "
+            "those the knob was run on.",
             "first call [ms]" if timed else "in-process time [ms] (untimed)")
         _add(ctx, sec, table)
         sec.blocks.append("\n".join(f"- {knob_sentence(k, time_what)}" for k in found))

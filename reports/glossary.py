@@ -144,7 +144,8 @@ _LINEAR_STEPS: tuple[tuple[str, tuple[str, ...], Callable[[Mapping[str, Any]], b
     ("heading solve", ("heading_solve", "local_anchor_hops"),
      lambda v: bool(v["heading_solve"]) and v["position_refinement"] != "none",
      lambda v: "exact in the rotations' basin" + (
-         f", local anchors beyond {v['local_anchor_hops']} hops"
+         f"; on a graph with a node more than {v['local_anchor_hops']} hops from the anchor, "
+         "local anchors on a partition replace the paper's global virtual solve"
          if v.get("local_anchor_hops") is not None else "")),
     ("Gauss-Newton steps", ("gauss_newton_steps", "gauss_newton_update", "final_position_solve",
                             "gauss_newton_solver", "gauss_newton_cg_iterations"),

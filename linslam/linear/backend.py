@@ -12,9 +12,12 @@
 4. scale: Procedure 7 picks rho;
 5. rotations: Procedure 9 (or arg(p_ix - p_i));
 6. refinement (beyond the paper): optional heading solve (the rotation measurements in the
-   recovered rotations' basin, or in the local anchors' basin when that is better on a graph
-   reaching beyond `local_anchor_hops` from the anchor: `linslam.linear.partition`), second
-   linear solve, Gauss-Newton steps.
+   recovered rotations' basin), second linear solve, Gauss-Newton steps.
+
+On a graph reaching beyond `local_anchor_hops` from the anchor (beyond the paper; no GPS
+fixes), steps 1-5 are replaced by the local anchors' headings (`linslam.linear.partition`) and
+step 6 starts from them (`solve_local_anchors`); `finish_linear` on a solved stage instead
+keeps the better of the two starts (`local_anchors`).
 
 GPS (paper section 4.2, Procedure 8; `linslam.linear.gps`): the fixes' equations on node
 positions are substituted onto the virtual points and stacked with the edge equations in step
@@ -70,7 +73,13 @@ from linslam.linear.gps import (
     similarity_to_fixes,
     weight_calibration,
 )
-from linslam.linear.partition import local_anchor_basin
+from linslam.linear.headings import heading_solve, rotation_cost
+from linslam.linear.partition import (
+    HopCells,
+    hop_cells,
+    local_anchor_basin,
+    local_anchor_headings,
+)
 from linslam.linear.refinement import Refined, refine_estimate
 from linslam.linear.rotations import rotations_direct, rotations_svd
 from linslam.linear.scale import choose_scale, scale_polynomial
@@ -342,7 +351,12 @@ def solve_linear(
     per_node = 3 if config.refine.position_refinement == "gauss-newton" else 2
     threads = choose_blas_threads(per_node * graph.n_poses, config.solver_options.blas_threads)
     with blas_threads(threads):
-        est = finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+        t = time.perf_counter()
+        cells = local_anchor_cells(graph, config, extra)
+        if cells is not None:
+            est = solve_local_anchors(graph, config, cells, method, time.perf_counter() - t)
+        else:
+            est = finish_linear(graph, config, solve_virtual(graph, config, extra), method)
     est.diagnostics["blas_threads"] = threads
     return est
 
@@ -486,6 +500,78 @@ def local_anchors(
         local_anchor_s=time.perf_counter() - t,
     )
     return basin.theta, replace(config, refine=replace(config.refine, heading_solve=False))
+
+
+def local_anchor_cells(
+    graph: PoseGraph, config: LinearConfig, extra: EquationSystem | None
+) -> HopCells | None:
+    """The local anchors' partition when they replace the global virtual-point solve: with the
+    heading solve, a refinement and `local_anchor_hops` set, no GPS fixes and no extra
+    equations, on a graph with a node beyond the radius from the anchor (more than one cell).
+    None otherwise (one breadth-first search decides), and `finish_linear` runs as before."""
+    radius = config.refine.local_anchor_hops
+    if (radius is None or not config.refine.heading_solve or config.refinement is None
+            or graph.gps is not None or extra is not None or graph.n_edges == 0):
+        return None
+    require_connected(graph, "linear")
+    cells = hop_cells(graph, anchor_index(graph, config), radius)
+    return cells if cells.n_cells > 1 else None
+
+
+def solve_local_anchors(
+    graph: PoseGraph,
+    config: LinearConfig,
+    cells: HopCells,
+    method: str = "linear",
+    partition_s: float = 0.0,
+) -> Estimate:
+    """Step 6 from the local anchors' headings alone (`partition.local_anchor_headings` on
+    `cells`, whose first seed is the anchor), steps 1-5 skipped: beyond the radius the global
+    anchored solution's rotations are the ones the local anchors replace, so its factorization
+    (the largest of the method) would only supply `local_anchor_basin`'s second start.
+    The heading solve from these headings, then the configured position solve and Gauss-Newton
+    steps, the anchor's position held at the origin, the result in the graph's frame.
+    `partition_s`: the time `cells` took, reported as the "partition" phase."""
+    solver, ordering = config.solver_options.solver, config.solver_options.ordering
+    anchor = cells.first
+    t = time.perf_counter()
+    local = local_anchor_headings(graph, cells, solver, ordering)
+    theta = heading_solve(graph, local, anchor, solver, ordering)
+    cost = float(rotation_cost(graph, theta))
+    t_local = time.perf_counter() - t
+    t = time.perf_counter()
+    refine_config = replace(config, refine=replace(config.refine, heading_solve=False))
+    origin = np.zeros(graph.n_poses, dtype=np.complex128)
+    refined = refine_estimate(graph, refine_config, theta, origin, anchor, anchor, None)
+    phases = {"build": 0.0, "partition": partition_s, "local_anchors": t_local,
+              "refinement": time.perf_counter() - t}
+    poses = to_graph_frame(graph, refined.poses, graph.anchor if config.anchor is None else anchor)
+    message = f"local anchors: {cells.n_cells} cells, no global virtual-point solve"
+    if refined.message:
+        message += "; " + refined.message
+    diagnostics: dict = dict(
+        preset=preset_name(config),
+        anchor=anchor,
+        local_anchor_cells=cells.n_cells,
+        local_anchor_kept=True,
+        local_anchor_cost=cost,
+        local_anchor_s=partition_s + t_local,
+        virtual_solve=False,
+    )
+    diagnostics.update(refined.diagnostics)
+    return Estimate(
+        poses=poses,
+        method=method,
+        config=dict(config_dict(config)),
+        setup_s=0.0,
+        solve_s=sum(phases.values()),
+        phases=phases,
+        iterations=refined.iterations,
+        cost=refined.cost,
+        status="ok",
+        message=message,
+        diagnostics=diagnostics,
+    )
 
 
 @functools.lru_cache(maxsize=64)

@@ -86,9 +86,12 @@ class RefineOptions:
     """With the heading solve: the radius, in hops, within which an anchored solution is
     trusted. When some node is farther than this from the anchor, the headings are also solved
     from local anchors (cells within this many hops of their own seeds, each solved anchored at
-    its seed, then aligned; `linslam.linear.partition`), and the heading solve keeps, of that
-    estimate and Procedure 9's, the one whose basin's minimiser has the lower rotation cost.
-    None: off (the graph is never cut)."""
+    its seed, then aligned; `linslam.linear.partition`) and the refinement starts from them:
+    `solve_linear` then skips the global virtual-point solve (beyond the radius its rotations
+    are the ones the local anchors replace, and its factorization is the method's largest),
+    unless GPS fixes or extra equations need it. Given an already solved stage
+    (`finish_linear`) the heading solve runs from both estimates and keeps the one whose
+    basin's minimiser has the lower rotation cost. None: off (the graph is never cut)."""
 
     def __post_init__(self) -> None:
         if self.local_anchor_hops is not None and not (

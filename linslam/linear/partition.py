@@ -14,6 +14,8 @@ the cell graph, whose edges average every crossing edge between two cells
 (`local_anchor_headings`). `local_anchor_basin` runs the heading solve from both this estimate
 and Procedure 9's and keeps the minimiser of lower rotation cost: the heading solve's result
 depends only on the multiples of 2 pi its start gives, so where the two agree nothing changes.
+`linslam.linear.backend.solve_linear` skips the global solve on such graphs and starts from the
+local anchors' headings alone; `local_anchor_basin` serves a stage solved already.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from linslam import se2
 from linslam.graph import PoseGraph
 from linslam.linear.headings import heading_solve, heading_weights, rotation_cost
 from linslam.linear.sparse_solve import Solver, factorize
-from linslam.linear.structure import Ordering
+from linslam.linear.structure import Ordering, node_ordering
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -109,15 +111,18 @@ def anchored_synchronisation(
     fixed: IntArray,
     solver: Solver = "auto",
     what: str = "the anchored rotation synchronisation",
+    order: IntArray | None = None,
 ) -> ComplexArray:
     """argmin over z (n,) of sum_e weight_e |z_j - e^{i angle_e} z_i|^2 with z = 1 at the
     `fixed` nodes (at least one in every connected component of the edges): one sparse
     Hermitian solve. Rotation-invariant: a common rotation of the frames multiplies the free
-    z by it once the fixed nodes are turned the same way. Duplicate (i, j) pairs add up."""
+    z by it once the fixed nodes are turned the same way. Duplicate (i, j) pairs add up.
+    `order` (a permutation of the n nodes): the elimination order, used as it is (no ordering
+    of the solver's own); None: the solver orders the matrix."""
     r = se2.unit_complex(angle)
     is_fixed = np.zeros(n, dtype=bool)
     is_fixed[fixed] = True
-    free = np.flatnonzero(~is_fixed)
+    free = np.flatnonzero(~is_fixed) if order is None else order[~is_fixed[order]]
     index = np.full(n, -1, dtype=np.int64)
     index[free] = np.arange(len(free))
     fi, fj = is_fixed[i], is_fixed[j]
@@ -136,25 +141,29 @@ def anchored_synchronisation(
          + np.bincount(ii[fj & ~fi], (weight * np.conj(r))[fj & ~fi].real, N)
          + 1j * np.bincount(ii[fj & ~fi], (weight * np.conj(r))[fj & ~fi].imag, N))
     z = np.ones(n, dtype=np.complex128)
-    z[free] = factorize(M, solver, what).solve(b)
+    z[free] = factorize(M, solver, what, preordered=order is not None).solve(b)
     return z
 
 
 def local_anchor_headings(
-    graph: PoseGraph, cells: HopCells, solver: Solver = "auto"
+    graph: PoseGraph, cells: HopCells, solver: Solver = "auto", ordering: Ordering = "auto"
 ) -> FloatArray:
     """Headings (n,) from local anchors: each of `cells` solved anchored at its seed on its own
     edges, the cells' frames aligned by the anchored solve of the cell graph (the first seed's
     cell held), each crossing edge one measurement of its two cells' relative rotation at the
     local headings. Weights: the headings' marginal information (`heading_weights`). The first
-    seed keeps heading 0."""
+    seed keeps heading 0. The cells' system is block-diagonal; it is eliminated cell by cell,
+    each cell's nodes in the graph's fill-reducing order (`structure.node_ordering`, which
+    the later one-unknown-per-node solves share), so no ordering of its own is computed."""
     i, j, z = graph.i, graph.j, graph.measurement[:, 2]
     w = heading_weights(graph.information)
     ci, cj = cells.cell[i], cells.cell[j]
     inside = ci == cj
+    order = node_ordering(i, j, graph.n_poses, ordering)
+    order = order[np.argsort(cells.cell[order], kind="stable")]
     local = np.angle(anchored_synchronisation(
         i[inside], j[inside], z[inside], w[inside], graph.n_poses, cells.seeds, solver,
-        "the local anchors' rotation synchronisation"))
+        "the local anchors' rotation synchronisation", order))
     if cells.n_cells == 1:
         return np.asarray(local, dtype=np.float64)
     cross = ~inside
@@ -199,7 +208,7 @@ def local_anchor_basin(
     cells = hop_cells(graph, anchor, radius)
     if cells.n_cells == 1:
         return None
-    local = local_anchor_headings(graph, cells, solver)
+    local = local_anchor_headings(graph, cells, solver, ordering)
     # in `theta`'s frame (the anchor's heading held where `theta` has it): with absolute GPS
     # rows that frame is the fixes', which the position solve needs
     local = se2.wrap_angle(local + (theta[anchor] - local[anchor]))

@@ -12,7 +12,8 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from datasets.manhattan import ManhattanConfig, generate_manhattan
 from datasets.noise import NoiseModel
 from linslam import se2
-from linslam.linear.backend import solve_linear, solve_virtual
+from linslam.cost import graph_cost
+from linslam.linear.backend import finish_linear, solve_linear, solve_virtual
 from linslam.linear.config import best_preset
 from linslam.linear.equations import node_positions
 from linslam.linear.headings import heading_solve, heading_weights, rotation_cost
@@ -70,7 +71,8 @@ def test_hops_from_agrees_with_a_breadth_first_search():
                                       dijkstra(A, indices=root, unweighted=True))
 
 
-def test_anchored_synchronisation_agrees_with_a_dense_least_squares():
+@pytest.mark.parametrize("solver, ordered", [("scipy", False), ("auto", False), ("auto", True)])
+def test_anchored_synchronisation_agrees_with_a_dense_least_squares(solver, ordered):
     rng = np.random.default_rng(3)
     n, m = 30, 80
     i, j = rng.integers(0, n, m), rng.integers(0, n, m)
@@ -80,7 +82,8 @@ def test_anchored_synchronisation_agrees_with_a_dense_least_squares():
     i, j = np.r_[np.arange(n - 1), i], np.r_[np.arange(1, n), j]  # connected
     angle, w = np.r_[rng.uniform(-np.pi, np.pi, n - 1), angle], np.r_[np.ones(n - 1), w]
     fixed = np.array([0, 17])
-    z = anchored_synchronisation(i, j, angle, w, n, fixed, solver="scipy")
+    order = rng.permutation(n) if ordered else None  # an elimination order given, kept as is
+    z = anchored_synchronisation(i, j, angle, w, n, fixed, solver, order=order)
     # dense: rows sqrt(w) (z_j - r z_i), the fixed columns (z = 1) moved to the right
     J = np.zeros((len(i), n), dtype=complex)
     J[np.arange(len(i)), j] += np.sqrt(w)
@@ -165,3 +168,32 @@ def test_linear_best_with_local_anchors_is_invariant_under_a_global_rotation():
 def test_local_anchor_hops_is_validated():
     with pytest.raises(ValueError, match="local_anchor_hops"):
         dataclasses.replace(best_preset(), local_anchor_hops=0)
+
+
+def test_solve_linear_beyond_the_radius_skips_the_virtual_solve_and_agrees_with_it():
+    """Where the local anchors' basin is kept, the path without the global virtual-point solve
+    gives the poses of the path that also solves it and compares the two starts."""
+    g = manhattan(5000, 0.2)
+    g = g.replace(initial=g.truth.copy())
+    config = dataclasses.replace(best_preset(), local_anchor_hops=50)
+    est = solve_linear(g, config)
+    assert est.diagnostics["virtual_solve"] is False and est.diagnostics["local_anchor_kept"]
+    assert "factorize" not in est.phases
+    both = finish_linear(g, config, solve_virtual(g, config))
+    assert both.diagnostics["local_anchor_kept"]
+    # the same heading minimiser, reached in two frames (the compared path turns the local
+    # headings to Procedure 9's at the anchor): the same objective where the Gauss-Newton step
+    # starts, and after it (whose ill-conditioned system on this noisy graph amplifies the
+    # frames' rounding in the poses, not in the objective)
+    start, after = est.diagnostics["gn_cost_before"], both.diagnostics["gn_cost_before"]
+    assert start == pytest.approx(after, rel=1e-12)
+    assert graph_cost(g, est.poses) == pytest.approx(graph_cost(g, both.poses), rel=1e-9)
+
+
+def test_solve_linear_from_local_anchors_recovers_exact_measurements():
+    g = exact(manhattan(3000, 0.02))
+    g = g.replace(initial=g.truth.copy())
+    est = solve_linear(g, dataclasses.replace(best_preset(), local_anchor_hops=20))
+    assert est.diagnostics["virtual_solve"] is False and est.diagnostics["local_anchor_cells"] > 1
+    np.testing.assert_allclose(est.poses[:, :2], g.truth[:, :2], atol=1e-7)
+    assert np.abs(se2.wrap_angle(est.poses[:, 2] - g.truth[:, 2])).max() < 1e-9

@@ -93,9 +93,12 @@ def test_the_environment_records_its_keys():
     assert meta["commit"] == "unknown" or len(meta["commit"].removesuffix("+dirty")) == 40
 
 
-def test_the_benchmark_is_the_only_harness_with_an_argument_parser():
+def test_the_benchmarks_are_the_only_harnesses_with_an_argument_parser():
+    """Experiments are configs run by `linslam run`; only the two benchmarks (the speed bench and
+    the time-to-accuracy run, each timing contenders in their own fresh processes) have a
+    command line of their own."""
     from pathlib import Path
 
     folder = Path(measure.__file__).parent
     parsers = sorted(p.name for p in folder.glob("*.py") if "argparse" in p.read_text())
-    assert parsers == ["bench.py"]
+    assert parsers == ["bench.py", "time_to_accuracy.py"]

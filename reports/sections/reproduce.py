@@ -167,19 +167,42 @@ def _c4(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:
     time_table(ctx, sec, rows, "c4-time", f"C4: time per graph and method, setup and solve "
                f"apart ({timing_note(rows)}).")
     ok = ok_rows(rows)
-    if "graph.outliers" in ok:
-        data = ok.assign(ratio=pd.to_numeric(ok["graph.outliers"], errors="coerce"))
+    # one figure per outlier graph (one outlier policy each): curves are never pooled over them
+    for graph, group in ok.groupby(_graph_base(ok), sort=False):
+        if "graph.outliers" not in group:
+            continue
+        data = group.assign(ratio=pd.to_numeric(group["graph.outliers"], errors="coerce"))
         single = data["ratio"].nunique() == 1
+        policy = _policy(group)
+        where = f"{graph}" + (f" (outlier policy {policy})" if policy else "")
         paths = figures.metric_vs_parameter(
             data, "ratio", "ate_rmse", "method", "outlier ratio [-]",
-            "ATE against the truth [m]", ctx.figures, ctx.name("c4-ate"),
-            title="ATE against the truth per method" if single else
-            "ATE against the outlier ratio per method",
+            "ATE against the truth [m]", ctx.figures, ctx.name(f"c4-ate-{graph}"),
+            title=f"ATE against the truth per method, {where}" if single else
+            f"ATE against the outlier ratio per method, {where}",
             logy=True)
-        add_figure(sec, paths, "ATE against the truth per method at the one outlier ratio run "
-                   "(each point a trial, box: median and inter-quartile range)" if single else
-                   "ATE against the outlier ratio, median and inter-quartile range over seeds")
-    precision_recall_figure(ctx, sec, ok, "c4-pr", "Precision and recall of the rejected edges")
+        add_figure(sec, paths, f"ATE against the truth per method on {where} at the one outlier "
+                   "ratio run (each point a trial, box: median and inter-quartile range)"
+                   if single else f"ATE against the outlier ratio on {where}, median and "
+                   "inter-quartile range over seeds")
+        precision_recall_figure(ctx, sec, group, f"c4-pr-{graph}",
+                                f"Precision and recall of the rejected edges, {where}")
+
+
+def _graph_base(rows: pd.DataFrame) -> pd.Series:
+    """The graph's label without its sweep suffix ("manhattan-random/outliers=0.1" ->
+    "manhattan-random")."""
+    if "graph_base" in rows:
+        return rows["graph_base"].astype(str)
+    return rows["graph"].astype(str).str.split("/", n=1).str[0]
+
+
+def _policy(rows: pd.DataFrame) -> str:
+    """The one outlier policy of these rows, or "" when none or several."""
+    if "graph.outlier_policy" not in rows:
+        return ""
+    values = rows["graph.outlier_policy"].dropna().astype(str).unique()
+    return str(values[0]) if len(values) == 1 else ""
 
 
 def _c5(ctx: Context, sec: Section, rows: pd.DataFrame) -> None:

@@ -108,7 +108,7 @@ def figures(summary: dict[str, Any], folder: Path) -> list[Path]:
     ax.axhline(budget, color="0.6", linewidth=0.8, linestyle=":")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("poses")
+    ax.set_xlabel("map size n [poses]")
     ax.set_ylabel(f"time to f/f* <= {plan['accuracy']:g} [s]")
     ax.set_title(f"Time to accuracy, {plan['kind']}-like graphs")
     notes = [f"open marker at the budget ({budget:g} s, dotted): not reached",
@@ -155,7 +155,7 @@ def traces(summary: dict[str, Any], folder: Path) -> list[Path]:
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(f"{n:,} poses", fontsize=9)
         ax.set_xlabel("elapsed [s]")
-        ax.set_ylabel("f/f* - 1")
+        ax.set_ylabel("f/f* - 1 [-]")
         ax.legend(fontsize=6)
     for ax in axes.ravel()[len(sizes):]:
         ax.set_visible(False)

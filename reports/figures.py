@@ -41,7 +41,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from linslam.io.atomic import atomic_write  # noqa: E402
 from linslam.types import FloatArray  # noqa: E402
-from reports.style import method_style  # noqa: E402
+from reports.style import StyleBook, method_style  # noqa: E402
 
 
 def save(fig: Figure, folder: Path, name: str) -> list[Path]:
@@ -132,13 +132,14 @@ def distributions(
                                                           14.0), 4.6),
                              sharey=True, squeeze=False)
     rng = np.random.default_rng(0)  # the jitter of the points, the same in every build
+    book = StyleBook()
     for col, (ax, (panel, g)) in enumerate(zip(axes[0], groups, strict=True)):
         for k, label in enumerate(labels):
             sel = g[g[series].astype(str) == label]
             vals = sel["_y"].to_numpy(dtype=float)
             if len(vals) == 0:
                 continue
-            st = method_style(str(sel[style_key].iloc[0]) if style_key in sel else label)
+            st = book(label, str(sel[style_key].iloc[0]) if style_key in sel else label)
             line = {"color": st.color}
             ax.boxplot(vals, positions=[k], widths=0.55, showfliers=False, manage_ticks=False,
                        medianprops={"color": st.color, "linewidth": 2.0}, boxprops=line,
@@ -205,9 +206,10 @@ def metric_vs_parameter(
                              log=None if logy else False)
     logy = logy and spans_decades(pd.to_numeric(rows[y], errors="coerce"))
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    book = StyleBook()
     for label, group in rows.groupby(series, sort=False):
         base = str(group[style_key].iloc[0]) if style_key in group else str(label)
-        st = method_style(base)
+        st = book(str(label), base)
         xs, med, lo, hi = [], [], [], []
         for xv, g in group.groupby(x, sort=True):
             q1, q2, q3 = _quartiles(g[y]) if statistic == "median" else _mean_se(g[y])
@@ -250,8 +252,9 @@ def time_vs_poses(
         return paths, {}
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     slopes: dict[str, float] = {}
+    book = StyleBook()
     for label, group in rows.groupby(series, sort=False):
-        st = method_style(str(group["method_base"].iloc[0]))
+        st = book(str(label), str(group["method_base"].iloc[0]))
         med = group.groupby("poses")[y].median().dropna()
         med = med[med > 0]
         if med.empty:
@@ -386,9 +389,10 @@ def ate_over_trajectory(
     fig, axes = plt.subplots(panels, 1, figsize=(7.0, 3.6 if panels == 1 else 1.5 * panels + 1),
                              sharex=True, sharey=True, squeeze=False)
     every = max(1, len(index) // 12)
+    book = StyleBook()
     for k, (label, (base, err)) in enumerate(series.items()):
         ax = axes[k if panels > 1 else 0][0]
-        st = method_style(base)
+        st = book(label, base)
         ax.plot(index, err, color=st.color, linestyle=st.linestyle, linewidth=0.9,
                 marker=st.marker, markevery=every, markersize=4, label=label)
     for k, ax in enumerate(axes[:, 0]):
@@ -403,8 +407,9 @@ def precision_recall(
 ) -> list[Path]:
     """Each trial's (recall, precision) of its rejected edges, one marker per method."""
     fig, ax = plt.subplots(figsize=(5.6, 4.6))
+    book = StyleBook()
     for label, group in rows.groupby(series, sort=False):
-        st = method_style(str(group["method_base"].iloc[0]))
+        st = book(str(label), str(group["method_base"].iloc[0]))
         g = group[["recall", "precision"]].apply(pd.to_numeric, errors="coerce").dropna()
         if g.empty:
             continue
@@ -468,9 +473,10 @@ def banded_panels(
     n = max(1, len(panels))
     fig, axes = plt.subplots(1, n, figsize=(min(4.6 * n + 0.6, 14.0), 4.2), sharey=True,
                              squeeze=False)
+    book = StyleBook()
     for k, (ax, (panel, curves)) in enumerate(zip(axes[0], panels.items(), strict=False)):
         for label, b in curves.items():
-            st = method_style(b.base)
+            st = book(label, b.base)
             line = st.linestyle if len(b.x) > 1 else ""
             ax.fill_between(b.x, b.low, b.high, color=st.color, alpha=0.15, linewidth=0)
             ax.errorbar(b.x, b.centre, yerr=None if len(b.x) > 1 else

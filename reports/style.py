@@ -152,3 +152,32 @@ def method_style(base: str) -> Style:
         return REGISTRY[base]
     h = int(hashlib.sha256(base.encode()).hexdigest(), 16)
     return Style(_PALETTE[h % len(_PALETTE)], _MARKERS[(h // 97) % len(_MARKERS)])
+
+
+_VARIANT_LINESTYLES = ("--", ":", "-.")
+
+
+class StyleBook:
+    """The styles of one figure: each label gets its method base's style, except that a label
+    whose (colour, marker) another label of the figure already holds (two settings of one
+    method, e.g. `lago/diagonal=marginal` and `lago/diagonal=conditional`) keeps the colour and
+    gets the first marker (and a line style) no other label of that colour holds, so no two
+    labels of a figure share both colour and marker."""
+
+    def __init__(self) -> None:
+        self._given: dict[str, Style] = {}
+        self._used: set[tuple[str, str]] = set()
+
+    def __call__(self, label: str, base: str) -> Style:
+        if label in self._given:
+            return self._given[label]
+        style = method_style(base)
+        if (style.color, style.marker) in self._used:
+            free = [m for m in _MARKERS if (style.color, m) not in self._used]
+            n_same = sum(1 for c, _ in self._used if c == style.color)
+            if free:
+                style = Style(style.color, free[0],
+                              _VARIANT_LINESTYLES[(n_same - 1) % len(_VARIANT_LINESTYLES)])
+        self._used.add((style.color, style.marker))
+        self._given[label] = style
+        return style

@@ -274,3 +274,21 @@ def test_distinct_points_counts_different_points_only():
     assert figures.distinct_points(rows, ("recall", "precision")) == 2
     assert figures.distinct_points(rows.iloc[:2], ("recall", "precision")) == 1
     assert figures.distinct_points(rows, ("recall", "missing")) == 0
+
+
+def test_two_settings_of_one_method_never_share_colour_and_marker(tmp_path, drawn):
+    index = np.arange(10.0)
+    errors = {"lago/diagonal=marginal": ("lago", np.ones(10)),
+              "lago/diagonal=conditional": ("lago", 2.0 * np.ones(10)),
+              "lago+lm/initial=lago": ("lago+lm", 3.0 * np.ones(10)),
+              "lago+lm/initial=lago-conditional": ("lago+lm", 4.0 * np.ones(10))}
+    figures.ate_over_trajectory(index, errors, tmp_path, "same-base")
+    pairs = [(line.get_color(), line.get_marker()) for line in drawn[0].axes[0].lines]
+    assert len(pairs) == 4 and len(set(pairs)) == 4
+    labels = ["lago/diagonal=marginal"] * 2 + ["lago/diagonal=conditional"] * 2
+    rows = pd.DataFrame({"method": labels, "method_base": ["lago"] * 4,
+                         "x": [1.0, 2.0, 1.0, 2.0], "y": [1.0, 2.0, 3.0, 4.0]})
+    figures.metric_vs_parameter(rows, "x", "y", "method", "x [m]", "y [m]", tmp_path, "mvp")
+    curves = drawn[1].axes[0].containers  # one errorbar container per label
+    assert len(curves) == 2
+    assert len({(c.lines[0].get_color(), c.lines[0].get_marker()) for c in curves}) == 2

@@ -8,7 +8,7 @@ return the Markdown that embeds them (relative links, so the report folder can b
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -365,3 +365,28 @@ def time_and_memory_against_poses(
     caption = f"{title}median {MEMORY_CAPTION}" if title else f"Median {MEMORY_CAPTION}"
     add_figure(sec, paths, caption)
     return time_slopes, memory_slopes
+
+
+PartBuilder = Callable[[Context, Section, pd.DataFrame], None]
+"""Draws one part's rows into a section."""
+
+
+def part_blocks(ctx: Context, sec: Section, per_part: PartBuilder) -> Section:
+    """Each part of the results through `per_part` (a heading per part when there are several,
+    its description, its failures; a note for a part with no rows)."""
+    rows = ctx.results.rows
+    many = rows["part"].nunique() > 1
+    for part, prows in rows.groupby("part", sort=False):
+        blocks_before = len(sec.blocks)
+        desc = ctx.results.part_description(str(part))
+        if many:
+            sec.blocks.append(f"### Part {part}" + (f"\n\n{desc}" if desc else ""))
+        elif desc:
+            sec.blocks.append(desc)
+        per_part(Context(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic), sec, prows)
+        fails = failures_block(prows)
+        if fails:
+            sec.blocks.append(fails)
+        if len(sec.blocks) == blocks_before:
+            sec.blocks.append(f"(part {part}: no rows)")
+    return sec

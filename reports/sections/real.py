@@ -42,7 +42,7 @@ from reports.sections.common import (
     Context,
     Section,
     add_figure,
-    failures_block,
+    part_blocks,
     trajectory_figure,
 )
 from reports.tables import TextTable
@@ -53,22 +53,8 @@ ERROR_FLOOR = 1e-9
 
 def build(ctx: Context, title: str) -> Section:
     """The section: one block per part of the results (a heading each when there are several)."""
-    sec = Section(title)
+    sec = part_blocks(ctx, Section(title), _part)
     rows = ctx.results.rows
-    many = rows["part"].nunique() > 1
-    for part, prows in rows.groupby("part", sort=False):
-        blocks_before = len(sec.blocks)
-        desc = ctx.results.part_description(str(part))
-        if many:
-            sec.blocks.append(f"### Part {part}" + (f"\n\n{desc}" if desc else ""))
-        elif desc:
-            sec.blocks.append(desc)
-        _part(Context(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic), sec, prows)
-        fails = failures_block(prows)
-        if fails:
-            sec.blocks.append(fails)
-        if len(sec.blocks) == blocks_before:
-            sec.blocks.append(f"(part {part}: no rows)")
     _best_settings(ctx, sec, rows)
     return sec
 

@@ -31,31 +31,12 @@ from reports.sections.common import (
     add_table,
     failures_block,
     main_table,
+    part_blocks,
     time_and_memory_against_poses,
     time_column,
     trajectory_figure,
 )
 from reports.tables import Column, aggregate, md_cell
-
-
-def _parts(ctx: Context, sec: Section, per_part) -> Section:  # type: ignore[no-untyped-def]
-    rows = ctx.results.rows
-    many = rows["part"].nunique() > 1
-    for part, prows in rows.groupby("part", sort=False):
-        blocks_before = len(sec.blocks)
-        desc = ctx.results.part_description(str(part))
-        if many:
-            sec.blocks.append(f"### Part {part}" + (f"\n\n{desc}" if desc else ""))
-        elif desc:
-            sec.blocks.append(desc)
-        per_part(ctx.__class__(ctx.results, ctx.out, f"{ctx.prefix}-{part}", ctx.statistic),
-                 sec, prows)
-        fails = failures_block(prows)
-        if fails:
-            sec.blocks.append(fails)
-        if len(sec.blocks) == blocks_before:
-            sec.blocks.append(f"(part {part}: no rows)")
-    return sec
 
 
 def ablation_part(ctx: Context, sec: Section, rows: pd.DataFrame, metric: Column,
@@ -85,7 +66,7 @@ def generic(ctx: Context, title: str) -> Section:
                       (ATE, ROT, F_RATIO, TOTAL_MS, PRECISION, RECALL),
                       "Accuracy and time per graph, variant and knob value.")
 
-    return _parts(ctx, sec, per_part)
+    return part_blocks(ctx, sec, per_part)
 
 
 def gps_triangles(ctx: Context, title: str) -> Section:
@@ -114,7 +95,7 @@ def noise(ctx: Context, title: str) -> Section:
         seed_curves(c, s, rows, ATE)
         trajectory_figure(c, s, rows, "noise")
 
-    return _parts(ctx, sec, per_part)
+    return part_blocks(ctx, sec, per_part)
 
 
 def outliers(ctx: Context, title: str) -> Section:
@@ -132,7 +113,7 @@ def outliers(ctx: Context, title: str) -> Section:
             add_figure(s, paths, "Precision and recall of each trial's rejected edges against "
                        "the injected-outlier labels, per method")
 
-    return _parts(ctx, sec, per_part)
+    return part_blocks(ctx, sec, per_part)
 
 
 def scaling(ctx: Context, title: str) -> Section:
@@ -212,4 +193,4 @@ def initialization(ctx: Context, title: str) -> Section:
                                               title="time", logy=True)
             add_figure(s, fig, "Total time (initializer + LM) against noise, per start")
 
-    return _parts(ctx, sec, per_part)
+    return part_blocks(ctx, sec, per_part)

@@ -109,12 +109,33 @@ SMOKE_TEST = ("Quick variant: a smoke test, not evidence (few seeds and small gr
               "verdicts only show that the pipeline runs).")
 
 
+#: the parts a verdict rests on besides its headline statistic: (level key, sub-key, label)
+VERDICT_PARTS = (("accuracy", "generated", "ATE ratio"), ("accuracy", "real", "f/f*"),
+                 ("memory", None, "memory slope"))
+
+
+def _statistic_text(part: dict[str, Any]) -> str:
+    return interval_text(part["statistic"], part["ci_low"], part["ci_high"]) + (
+        f" vs {part['threshold']:.3g}" if part.get("threshold") is not None else "")
+
+
 def _level_cells(level: dict[str, Any]) -> list[str]:
+    """verdict, n, statistic: with several parts (C1's time and accuracy, C2's time and
+    memory) every part with its own verdict, so the cell shows which part decided."""
     n = str(level["n_pairs"]) if level["verdict"] != "no data" else "—"
-    return [f"**{md_cell(level['verdict'])}**", n,
-            md_cell(interval_text(level["statistic"], level["ci_low"], level["ci_high"])
-                    + (f" vs {level['threshold']:.3g}" if level["threshold"] is not None
-                       and level["verdict"] != "no data" else ""))]
+    if level["verdict"] == "no data":
+        return [f"**{md_cell(level['verdict'])}**", n,
+                md_cell(interval_text(level["statistic"], level["ci_low"], level["ci_high"]))]
+    parts = []
+    for key, sub, label in VERDICT_PARTS:
+        part = level.get(key)
+        part = part.get(sub) if isinstance(part, dict) and sub is not None else part
+        if isinstance(part, dict) and part.get("verdict") is not None:
+            parts.append(f"{label} {_statistic_text(part)} ({part['verdict']})")
+    headline = _statistic_text(level)
+    if parts and level.get("time_verdict") is not None:
+        headline = f"time {headline} ({level['time_verdict']})"
+    return [f"**{md_cell(level['verdict'])}**", n, md_cell("; ".join([headline, *parts]))]
 
 
 def _survives(level: dict[str, Any]) -> str:

@@ -77,9 +77,9 @@ class Level:
     note: str = ""
     """Why there is no verdict, or what else the verdict rests on."""
     extra: dict[str, Any] = field(default_factory=dict)
-    """Claim-specific detail: C1 `accuracy`, `peer`, `peers`, `choice`, `lago`; C2 `slopes`,
-    `time_verdict`, `memory`; C4 `policies`; C5 `graphs` (with each graph's `control` and
-    `floor`)."""
+    """Claim-specific detail: C1 `accuracy`, `peer`, `peers`, `choice`, `lago`,
+    `time_verdict`; C2 `slopes`, `time_verdict`, `memory`; C4 `policies`; C5 `graphs` (with
+    each graph's `control` and `floor`)."""
 
     def to_json(self) -> dict[str, Any]:
         """Strict-JSON fields (NaN as null)."""
@@ -368,7 +368,7 @@ def _c1_level(rows: pd.DataFrame, preset: str, peer: str) -> Level:
         for what, iv in (("ATE ratio (generated)", ate), ("f/f* (real)", f_ratio),
                          ("ATE against the optimum (real) [m]", ate_optimum)) if iv.n)
     return _level(time, _combine(*parts), preset, C1_TIME_RATIO, note, accuracy=accuracy,
-                  peer=peer)
+                  peer=peer, time_verdict=parts[0])
 
 
 def _beside(level: Level) -> dict[str, Any]:

@@ -14,8 +14,9 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
+from functools import cache
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from linslam.linear.sparse_solve import SUPERNODAL_ABOVE
 
@@ -34,8 +35,16 @@ def choose_blas_threads(largest_system: int, requested: int | None = None) -> in
     return 1 if largest_system <= SUPERNODAL_ABOVE else usable_cores()
 
 
+@cache
+def controller() -> ThreadpoolController:
+    """The process's thread-pool libraries, found once: `threadpool_limits` searches the loaded
+    libraries on every call, which costs more than a small solve's factorization. The BLAS
+    libraries are loaded with NumPy and CHOLMOD, before any solve."""
+    return ThreadpoolController()
+
+
 @contextmanager
 def blas_threads(count: int) -> Iterator[None]:
     """Limit the BLAS libraries loaded in the process to `count` threads inside the block."""
-    with threadpool_limits(limits=count, user_api="blas"):
+    with controller().limit(limits=count, user_api="blas"):
         yield

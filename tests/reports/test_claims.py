@@ -259,3 +259,24 @@ def test_claims_table_is_rendered_from_the_data_and_says_quick_is_a_smoke_test()
         assert f"**{claim['improved']['verdict']}**" in line
     quick = claims.claims_json([type(c)(**{**c.__dict__, "variant": "quick"}) for c in judged])
     assert claims_table(quick).startswith(f"**{SMOKE_TEST}**")
+
+
+def test_the_claims_table_names_the_part_that_decided_a_verdict():
+    """A C1 level whose time passes but whose accuracy fails shows both parts with their own
+    verdicts, so a reader sees why a time ratio below 1 reads "not supported"."""
+    part = {"n_pairs": 30, "statistic": 24.9, "ci_low": 17.4, "ci_high": 48.4,
+            "verdict": "not supported", "threshold": 1.5}
+    level = {"verdict": "not supported", "preset": "linear-paper", "n_pairs": 33,
+             "statistic": 0.115, "ci_low": 0.109, "ci_high": 0.123, "threshold": 1.0,
+             "survives_leave_one_out": True, "note": "", "time_verdict": "supported",
+             "accuracy": {"generated": part}}
+    data = {"C1": {"hypothesis": "h", "rule": "r", "evidence": "", "paper": level,
+                   "improved": level, "figures": []}}
+    row = next(r for r in claims_table(data).splitlines() if r.startswith("| C1 |"))
+    assert "time 0.115 [0.109, 0.123] vs 1 (supported)" in row
+    assert "ATE ratio 24.9 [17.4, 48.4] vs 1.5 (not supported)" in row
+    single = {**level, "accuracy": {}, "time_verdict": None}
+    data = {"C1": {"hypothesis": "h", "rule": "r", "evidence": "", "paper": single,
+                   "improved": single, "figures": []}}
+    row = next(r for r in claims_table(data).splitlines() if r.startswith("| C1 |"))
+    assert "| 0.115 [0.109, 0.123] vs 1 |" in row

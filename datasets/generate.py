@@ -249,9 +249,11 @@ def check_choices(config: object) -> None:
                 )
 
 
-#: peak bytes of `generate` per pose and per pose squared (tracemalloc peaks measured at
-#: n = 5,000, 20,000 and 60,000 poses, rounded up; both kinds hold an n x n-sized term)
-_MEMORY_MODEL = {"manhattan": (5_000.0, 0.15), "intel": (3_000.0, 1.5)}
+#: peak bytes of `generate` per pose and per pose squared (tracemalloc peaks, rounded up; the
+#: measurements are in experiments/evidence/generator_memory.md). The Manhattan-like world
+#: grows with n, so its close pairs, and its memory, grow linearly; the Intel-like one keeps
+#: its size, so its close pairs grow as n^2.
+_MEMORY_MODEL = {"manhattan": (6_000.0, 0.0), "intel": (3_000.0, 1.5)}
 #: bytes per requested outlier edge (its measurement, information, label and bookkeeping)
 _OUTLIER_BYTES = 1_000.0
 

@@ -197,3 +197,17 @@ def test_gps_options_are_gps_config_fields_under_their_option_names():
     config = GenerateConfig(gps_every=3, gps_sigma=0.5, gps_error="gauss-markov", gps_tau=9.0)
     assert config.gps_config() == dataclasses.replace(
         GpsConfig(), every=3, sigma_m=0.5, error="gauss-markov", tau_s=9.0)
+
+
+def test_the_memory_guard_follows_each_generator_s_growth():
+    """The guard refuses only what cannot fit: the Manhattan-like generator's memory grows
+    linearly (its world grows with n), so a million poses fit a 24 GB machine, while the
+    Intel-like one (fixed world, close pairs growing as n^2) is refused far sooner."""
+    from datasets.generate import GenerateConfig, memory_estimate_bytes
+
+    manhattan = [memory_estimate_bytes(GenerateConfig(kind="manhattan", n=n))
+                 for n in (10_000, 100_000, 1_000_000)]
+    assert manhattan[2] == pytest.approx(10 * manhattan[1]) == pytest.approx(100 * manhattan[0])
+    assert manhattan[2] < 24e9
+    intel = [memory_estimate_bytes(GenerateConfig(kind="intel", n=n)) for n in (10_000, 100_000)]
+    assert intel[1] > 50 * intel[0]

@@ -314,7 +314,7 @@ def test_no_numpy_warning_reaches_the_terminal(tmp_path, overflowing):
     "args, needle",
     [
         (["--seed", "-1"], "--seed must be an integer >= 0, got -1"),
-        (["--n", "100000000000"], "needs about 1.5e+12 GB of memory"),
+        (["--n", "100000000000"], "needs about 6e+05 GB of memory"),
         (["--outlier-policy", "nope"], "--outlier-policy 'nope': expected one of random"),
         (["--outliers", "0.1", "--outlier-policy", "nope"], "expected one of random"),
         (["--noise-r", "1e308"], "--noise-r must be at most pi"),

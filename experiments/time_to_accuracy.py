@@ -316,6 +316,9 @@ def run_one(request: TraceRequest, timeout_s: float) -> dict[str, Any]:
             record.update(status="refused", error=f"shonan: the graph has {request.poses} "
                           f"poses, above max_poses={limit}")
             return record
+    from experiments.environment import commit_label
+
+    record["commit"] = commit_label()  # a resumed plan may mix commits: each run names its own
     t = time.perf_counter()
     record.update(run_fresh(trace_run, request, timeout=timeout_s))
     record["wall_s"] = time.perf_counter() - t
@@ -410,6 +413,7 @@ def summarize(plan: PlanConfig, records: list[dict[str, Any]]) -> dict[str, Any]
                 "elapsed_s": r["seconds"][-1] if r.get("seconds") else None,
                 "peak_rss_mb": r.get("peak_rss_mb"), "load_before": r.get("load_before"),
                 "load_after": r.get("load_after"), "error": r.get("error"),
+                "commit": r.get("commit"),
             }
             if best is not None and r.get("f"):
                 f_star = best["f_star"]

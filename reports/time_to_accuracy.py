@@ -35,7 +35,8 @@ from reports.style import method_style
 #: f/f* - 1 below this is drawn at it (the run that found f* reaches 0)
 RATIO_FLOOR = 1e-9
 TABLE_COLUMNS = ("poses", "seed", "pipeline", "time_to_accuracy_s", "final_ratio",
-                 "iterations", "iterations_to_accuracy", "start_s", "stop", "load_before")
+                 "iterations", "iterations_to_accuracy", "start_s", "stop", "load_before",
+                 "commit")
 
 
 def load_summary(path: str | Path) -> dict[str, Any]:
@@ -115,7 +116,11 @@ def figures(summary: dict[str, Any], folder: Path) -> list[Path]:
              "(converged above, iteration cap, budget or failed: see the table)"]
     shut = refused(summary)
     if shut:
-        sizes = ", ".join(sorted({f"{r['pipeline']} at {r['poses']}" for r in shut}))
+        by_pipeline: dict[str, set[int]] = {}
+        for r in shut:
+            by_pipeline.setdefault(r["pipeline"], set()).add(int(r["poses"]))
+        sizes = "; ".join(f"{name} at {', '.join(f'{n:,}' for n in sorted(ns))} poses"
+                          for name, ns in sorted(by_pipeline.items()))
         notes.append(f"refused: {sizes}")
     ax.text(0.02, 0.9, "\n".join(notes), transform=ax.transAxes, fontsize=6.5, va="top")
     ticks = sorted({int(r["poses"]) for r in summary["rows"]})
@@ -168,6 +173,9 @@ def _cell(row: dict[str, Any], column: str) -> str:
         return f"not reached ({row.get('not_reached', row['status'])})"
     if value is None:
         return ""
+    if column == "commit":  # the short hash, "+dirty" kept
+        head, _, dirty = str(value).partition("+")
+        return head[:7] + (f"+{dirty}" if dirty else "")
     if isinstance(value, float):
         return {"final_ratio": f"{value:.7f}", "load_before": f"{value:.2f}"}.get(
             column, f"{value:.6g}")
@@ -205,8 +213,10 @@ def markdown(summary: dict[str, Any]) -> str:
         "",
     ]
     if git:
-        lines += [f"Commit: {git.get('commit', '?')}"
-                  + (" (uncommitted changes)" if git.get("dirty") else ""), ""]
+        lines += [f"Summary written at commit {git.get('commit', '?')}"
+                  + (" (uncommitted changes)" if git.get("dirty") else "")
+                  + "; each run's own commit is in the table's last column (a resumed plan "
+                  "keeps the runs it already has).", ""]
     if loads:
         lines += [f"1-minute load average before the runs: {min(loads):.2f} to "
                   f"{max(loads):.2f} (the machine is shared; times are what it gave).", ""]

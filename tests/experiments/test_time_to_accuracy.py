@@ -10,6 +10,7 @@ import pytest
 
 from baselines.gtsam_optim import LMConfig, solve_lm
 from experiments import time_to_accuracy as tta
+from experiments.environment import commit_label
 from experiments.measure import generated_graph
 from linslam.cost import graph_cost
 from linslam.errors import InputError
@@ -148,6 +149,9 @@ def test_one_run_in_a_fresh_process(tmp_path: Path) -> None:
     assert record["warmup"] == "intel-200"
     assert record["pipeline"] == "lm-from-odometry" and record["poses"] == 120
     assert record["load_before"] is None or record["load_before"] >= 0
+    assert record["commit"] == commit_label()  # each run names the code it ran
+    assert tta.summarize(tta.PlanConfig(sizes=(120,)), [record])["rows"][0]["commit"] \
+        == record["commit"]
     assert tta.finished_record(tmp_path / "none.json", request) is None
 
 

@@ -66,6 +66,14 @@ def test_figures_and_table(summary: dict[str, Any], tmp_path: Path) -> None:
     assert text.count("\n| 100 | ") == 5 + 3
 
 
+def test_each_run_shows_its_own_commit(summary: dict[str, Any]) -> None:
+    summary["rows"][0]["commit"] = "0123456789abcdef0123456789abcdef01234567+dirty"
+    summary["rows"][1]["commit"] = "fedcba9876543210fedcba9876543210fedcba98"
+    cells = report.table_rows(summary)
+    at = report.TABLE_COLUMNS.index("commit")
+    assert [c[at] for c in cells[:3]] == ["0123456+dirty", "fedcba9", ""]  # "": not recorded
+
+
 def test_cli(summary: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "summary.json"
     path.write_text(json.dumps(summary))

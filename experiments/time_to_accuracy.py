@@ -305,9 +305,11 @@ def finished_record(path: Path, request: TraceRequest) -> dict[str, Any] | None:
 
 def run_one(request: TraceRequest, timeout_s: float) -> dict[str, Any]:
     """One run in a fresh process, as a record (the settings, then the run's fields)."""
+    from experiments.environment import commit_label
     from experiments.measure import run_fresh
 
     record = _settings(request)
+    record["commit"] = commit_label()  # a resumed plan may mix commits: each run names its own
     if request.pipeline == "shonan+lm":
         from baselines.shonan import ShonanConfig
 
@@ -316,9 +318,6 @@ def run_one(request: TraceRequest, timeout_s: float) -> dict[str, Any]:
             record.update(status="refused", error=f"shonan: the graph has {request.poses} "
                           f"poses, above max_poses={limit}")
             return record
-    from experiments.environment import commit_label
-
-    record["commit"] = commit_label()  # a resumed plan may mix commits: each run names its own
     t = time.perf_counter()
     record.update(run_fresh(trace_run, request, timeout=timeout_s))
     record["wall_s"] = time.perf_counter() - t

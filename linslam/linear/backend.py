@@ -353,19 +353,23 @@ def solve_linear(
     with blas_threads(threads):
         t = time.perf_counter()
         cells = local_anchor_cells(graph, config, extra)
-        if cells is not None:
+        if cells is not None and cells.n_cells > 1:
             est = solve_local_anchors(graph, config, cells, method, time.perf_counter() - t)
-        else:
-            est = finish_linear(graph, config, solve_virtual(graph, config, extra), method)
+        else:  # one cell: the partition is passed on, so it is not searched for again
+            est = finish_linear(graph, config, solve_virtual(graph, config, extra), method,
+                                cells)
     est.diagnostics["blas_threads"] = threads
     return est
 
 
 def finish_linear(
-    graph: PoseGraph, config: LinearConfig, stage: VirtualStage, method: str = "linear"
+    graph: PoseGraph, config: LinearConfig, stage: VirtualStage, method: str = "linear",
+    cells: HopCells | None = None,
 ) -> Estimate:
     """Steps 4-6 (scale, rotations, refinement) on a solved stage; the stage may be shared by
-    configs that differ only in those steps' knobs (as parameter sweeps do)."""
+    configs that differ only in those steps' knobs (as parameter sweeps do). `cells`: the
+    local anchors' partition from the stage's anchor when the caller has it
+    (`local_anchor_cells`)."""
     for name in STAGE_FIELDS:
         if stage.config.flat_value(name) != config.flat_value(name):
             raise ValueError(f"finish_linear: the stage was built with a different {name}")
@@ -416,7 +420,7 @@ def finish_linear(
     if graph.n_edges == 0:  # one pose (a connected graph with no edge): nothing to refine
         refined = Refined(se2.from_heading(positions, theta), None, 0, "")
     else:
-        theta, refine_config = local_anchors(graph, config, theta, anchor, diagnostics)
+        theta, refine_config = local_anchors(graph, config, theta, anchor, diagnostics, cells)
         refined = refine_estimate(graph, refine_config, theta, positions, anchor, fixed_anchor,
                                   rows)
     # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
@@ -478,19 +482,21 @@ def finish_linear(
 
 
 def local_anchors(
-    graph: PoseGraph, config: LinearConfig, theta: FloatArray, anchor: int, diagnostics: dict
+    graph: PoseGraph, config: LinearConfig, theta: FloatArray, anchor: int, diagnostics: dict,
+    cells: HopCells | None = None,
 ) -> tuple[FloatArray, LinearConfig]:
     """With the heading solve and `local_anchor_hops` set: the heading solve from the better of
     Procedure 9's rotations and the local anchors' (`partition.local_anchor_basin`), and the
     config for the rest of the refinement (its heading solve done). Unchanged when the stage
     is off or every node is within the radius of the anchor (then nothing is solved).
-    Records local_anchor_* diagnostics when it runs."""
+    Records local_anchor_* diagnostics when it runs. `cells`: the partition from `anchor`
+    when the caller has it."""
     radius = config.refine.local_anchor_hops
     if radius is None or not config.refine.heading_solve or config.refinement is None:
         return theta, config
     t = time.perf_counter()
     basin = local_anchor_basin(graph, theta, anchor, radius, config.solver_options.solver,
-                               config.solver_options.ordering)
+                               config.solver_options.ordering, cells)
     if basin is None:
         return theta, config
     diagnostics.update(
@@ -505,17 +511,17 @@ def local_anchors(
 def local_anchor_cells(
     graph: PoseGraph, config: LinearConfig, extra: EquationSystem | None
 ) -> HopCells | None:
-    """The local anchors' partition when they replace the global virtual-point solve: with the
-    heading solve, a refinement and `local_anchor_hops` set, no GPS fixes and no extra
-    equations, on a graph with a node beyond the radius from the anchor (more than one cell).
-    None otherwise (one breadth-first search decides), and `finish_linear` runs as before."""
+    """The local anchors' partition from the anchor (one breadth-first search) when it may
+    replace the global virtual-point solve: with the heading solve, a refinement and
+    `local_anchor_hops` set, no GPS fixes and no extra equations. It does when it has more than
+    one cell (a node beyond the radius); with one, `finish_linear` runs as before. None when
+    the stage does not apply."""
     radius = config.refine.local_anchor_hops
     if (radius is None or not config.refine.heading_solve or config.refinement is None
             or graph.gps is not None or extra is not None or graph.n_edges == 0):
         return None
     require_connected(graph, "linear")
-    cells = hop_cells(graph, anchor_index(graph, config), radius)
-    return cells if cells.n_cells > 1 else None
+    return hop_cells(graph, anchor_index(graph, config), radius)
 
 
 def solve_local_anchors(

@@ -136,10 +136,10 @@ def anchored_synchronisation(
     N = len(free)
     M = sp.csc_matrix((vals, (rows, cols)), shape=(N, N))
     # the fixed ends (z = 1) move to the right: z_j = r for i fixed, z_i = conj(r) for j fixed
-    b = (np.bincount(jj[fi & ~fj], (weight * r)[fi & ~fj].real, N)
-         + 1j * np.bincount(jj[fi & ~fj], (weight * r)[fi & ~fj].imag, N)
-         + np.bincount(ii[fj & ~fi], (weight * np.conj(r))[fj & ~fi].real, N)
-         + 1j * np.bincount(ii[fj & ~fi], (weight * np.conj(r))[fj & ~fi].imag, N))
+    from_i, from_j = fi & ~fj, fj & ~fi
+    to_j, to_i = (weight * r)[from_i], (weight * np.conj(r))[from_j]
+    b = (np.bincount(jj[from_i], to_j.real, N) + 1j * np.bincount(jj[from_i], to_j.imag, N)
+         + np.bincount(ii[from_j], to_i.real, N) + 1j * np.bincount(ii[from_j], to_i.imag, N))
     z = np.ones(n, dtype=np.complex128)
     z[free] = factorize(M, solver, what, preordered=order is not None).solve(b)
     return z
@@ -198,14 +198,17 @@ def local_anchor_basin(
     radius: int,
     solver: Solver = "auto",
     ordering: Ordering = "auto",
+    cells: HopCells | None = None,
 ) -> Basin | None:
     """The heading solve from `theta` and from the local anchors' headings within `radius`
     hops (`hop_cells` from `anchor`, turned to `theta`'s heading at the anchor), with one
     factorization, keeping the minimiser of lower
     rotation cost (`theta`'s on a tie: the two differ only when their multiples of 2 pi do).
     None when every node is within `radius` hops of `anchor`: the partition is one cell, whose
-    anchored solve is the one `theta` already came from, and nothing is solved."""
-    cells = hop_cells(graph, anchor, radius)
+    anchored solve is the one `theta` already came from, and nothing is solved. `cells`:
+    `hop_cells(graph, anchor, radius)` when the caller has it."""
+    if cells is None or cells.first != anchor:
+        cells = hop_cells(graph, anchor, radius)
     if cells.n_cells == 1:
         return None
     local = local_anchor_headings(graph, cells, solver, ordering)

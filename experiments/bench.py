@@ -6,9 +6,17 @@ graph (the real files intel, manhattan, city10000 by default; `manhattan-N` / `i
 generate a graph of N poses, seed 0, whose truth then gives `ate_truth`):
 
 - the physical reference: the paper preset's equation build, and one CHOLMOD factorization
-  (analysis + numeric, CHOLMOD's defaults) of its reduced normal matrix alone, each timed
-  apart but in the same rounds as the contenders (a tight loop of its own would run it with
-  warmer caches than theirs: measured, it gave intel a reference 30 % lower);
+  (analysis + numeric, CHOLMOD's defaults) of its reduced unit-diagonal normal matrix alone
+  (formed beforehand, not timed), each timed apart. Its first call is measured the way the
+  contenders' are (below): `--fresh-rounds` fresh processes (`reference_once` under
+  `experiments.measure.run_fresh`: the graph loaded, BLAS pinned to one thread, both parts
+  run once on the same warm-up graph, then each timed once on the graph), in the same
+  round-robin as the contenders' fresh processes (`GRAPH.reference.first_s`, the median of
+  the per-round build + factor, `first_build_s`, `first_factor_s`). Its repeat runs in the
+  same rounds as the contenders' repeats (`GRAPH.reference.total_s`, `build_s`, `factor_s`: a
+  tight loop of its own would run it with warmer caches than theirs: measured, it gave intel
+  a reference 30 % lower). Without CHOLMOD only the build is timed, and no total or ratio to
+  the reference is given;
 - the contenders linear-paper, linear-best, LAGO, FAST-Sync and GTSAM LM (GTSAM's factor-graph
   construction, `setup_s`, timed apart from its solve), optionally linear-best with each
   fill-reducing ordering (`--orderings`), with SciPy (`--scipy`), and without the heading
@@ -21,16 +29,22 @@ The headline, per contender and graph, is the first call a user gets: `first_s` 
 per contender and graph (`experiments.measure.fresh_solve`, every cache empty) after the same
 warm-up on a small generated graph of another structure (`experiments.measure.warmup_graph`:
 intel-like for the manhattan-like graphs, manhattan-like for intel), BLAS pinned to one thread
-there too; `--fresh-rounds` such processes per contender, run round-robin over the contenders,
-`first_s` their median. The headline ratios `GRAPH.ratio.A_over_B` are medians of the per-round
-ratios of these first calls, and `--compare` gates on them (and f/f*).
+there too; `--fresh-rounds` such processes per contender, run round-robin over the contenders
+(and the physical reference), `first_s` their median. The headline ratios `GRAPH.ratio.A_over_B`
+are medians of the per-round ratios of these first calls, and `--compare` gates on them (and
+f/f*). Among them the target against the physical reference,
+`GRAPH.ratio.linear_paper_over_reference`: linear-paper's first call over the reference's first
+call (build + factorization) from the same round, both in fresh processes after the same
+warm-up, so that both pay for fresh memory and cold caches alike; the repeat figure
+`GRAPH.ratio_repeat.linear_paper_over_reference` (below) is shown beside it, not gated.
 
 Beside it, in this process, the repeat median: every contender runs once (`cold_s`: its first
 call in this process, after the other contenders' and with the graph loaded; CHOLMOD's symbolic
 analysis and the graph's ordering are cached after it), then `repeats` times interleaved
 round-robin with the others; `total_s`, `setup_s`, `solve_s` are medians, and the
 `GRAPH.ratio_repeat.A_over_B` ratios the median of their per-round ratios (the two sides timed
-back to back in the same round, so that a slow spell of the shared machine weighs on both).
+back to back in the same round, so that a slow spell of the shared machine weighs on both),
+`GRAPH.ratio_repeat.linear_paper_over_reference` linear-paper's against the reference's repeats.
 BLAS is pinned to one thread (threadpoolctl; `meta.blas_threads`) while timing,
 and the garbage collector is run before and held off during each timed call, as `timeit` does.
 Accuracy sits beside every timing: f, f/f* against the best-known optimum
@@ -79,7 +93,10 @@ from experiments.measure import (
     SolveRequest,
     fresh_solve,
     load_graph,
+    release_free_memory,
+    run_fresh,
     timed,
+    warmup_graph,
 )
 from linslam.config import to_dict
 from linslam.cost import graph_cost
@@ -188,12 +205,61 @@ def paired_ratio(numerator: list[float], denominator: list[float]) -> float:
     return statistics.median(a / b for a, b in zip(numerator, denominator, strict=True))
 
 
-def first_calls(graph_name: str, data: Path, contenders: list[Contender],
-                rounds: int) -> dict[str, list[dict[str, Any]]]:
+REFERENCE = "reference"
+"""The physical reference's label in `first_calls` and its key part (`GRAPH.reference.*`)."""
+
+
+def reference_once(graph_name: str, data: str | None = None,
+                   blas_threads: int = 1) -> dict[str, Any]:
+    """The physical reference's first call in this process, the way `solve_once` times a
+    contender's: the graph loaded (`load_graph`), BLAS pinned to `blas_threads`
+    (threadpoolctl), the reference's parts built for `warmup_graph`'s graph and each run once
+    (the warm-up), then built for the graph (untimed: the normal matrix is formed beforehand)
+    and each called once, timed by `timed` after freed memory is handed back
+    (`release_free_memory`, as before a contender's first call). {"status": "ok", "build_s",
+    "factor_s", "total_s": build_s + factor_s, "warmup": its label, "poses", "edges"}; without
+    CHOLMOD (no "factor" part) neither "factor_s" nor "total_s"."""
+    from threadpoolctl import threadpool_limits
+
+    graph = load_graph(graph_name, data)
+    label, warm = warmup_graph(graph_name, graph)
+    out: dict[str, Any] = {"status": "ok", "poses": graph.n_poses, "edges": graph.n_edges,
+                           "warmup": label}
+    with threadpool_limits(blas_threads):
+        for fn in physical_reference(warm).values():
+            fn()
+        parts = physical_reference(graph)
+        for part, fn in parts.items():
+            release_free_memory()
+            out[f"{part}_s"] = timed(fn)[0]
+    if "factor" in parts:
+        out["total_s"] = out["build_s"] + out["factor_s"]
+    return out
+
+
+def fresh_reference(graph_name: str, data: Path,
+                    timeout: float | None = None) -> dict[str, Any]:
+    """`reference_once` in a fresh process (its figures, or a failed or timeout result)."""
+    return run_fresh(reference_once, graph_name, str(data), timeout=timeout)
+
+
+def first_calls(graph_name: str, data: Path, contenders: list[Contender], rounds: int,
+                reference: bool = False) -> dict[str, list[dict[str, Any]]]:
     """Per contender, `rounds` fresh processes' figures (`fresh_solve` with the warm-up), run
-    round-robin over the contenders; a `SolverError` naming the contender when one failed."""
+    round-robin over the contenders; with `reference`, the physical reference's too
+    (`fresh_reference`, under `REFERENCE`), first in each round, so that a slow spell of the
+    machine weighs on both sides of a round. A `SolverError` naming the contender (or the
+    reference) when one failed."""
     out: dict[str, list[dict[str, Any]]] = {c.label: [] for c in contenders}
+    if reference:
+        out[REFERENCE] = []
     for _ in range(rounds):
+        if reference:
+            figures = fresh_reference(graph_name, data)
+            if figures["status"] != "ok":
+                raise SolverError(f"the physical reference on {graph_name}, fresh process: "
+                                  f"{figures['error']}")
+            out[REFERENCE].append(figures)
         for c in contenders:
             figures = fresh_solve(SolveRequest(graph_name, c.method, c.overrides, str(data),
                                                warmup=True))
@@ -201,6 +267,30 @@ def first_calls(graph_name: str, data: Path, contenders: list[Contender],
                 raise SolverError(f"{c.label} on {graph_name}, fresh process: "
                                   f"{figures['error']}")
             out[c.label].append(figures)
+    return out
+
+
+def reference_first_call_metrics(graph: str, reference: list[dict[str, Any]],
+                                 linear_paper: list[dict[str, Any]] | None,
+                                 ) -> dict[str, Metric]:
+    """The physical reference's first-call figures (medians over its fresh processes):
+    `GRAPH.reference.first_build_s`, and with a "factor" part `first_factor_s` and `first_s`
+    (the median of the per-round totals) and, given linear-paper's first calls from the same
+    rounds, `GRAPH.ratio.linear_paper_over_reference`, the median of the per-round ratios of
+    their totals (`paired_ratio`)."""
+    k = metric_key(graph, REFERENCE)
+
+    def median(field: str) -> float:
+        return statistics.median(float(f[field]) for f in reference)
+
+    out = {f"{k}.first_build_s": Metric(median("build_s"), "s", "lower")}
+    if reference and all("factor_s" in f for f in reference):
+        out[f"{k}.first_factor_s"] = Metric(median("factor_s"), "s", "lower")
+        out[f"{k}.first_s"] = Metric(median("total_s"), "s", "lower")
+        if linear_paper is not None:
+            out[metric_key(graph, "ratio", "linear-paper_over_reference")] = Metric(
+                paired_ratio([float(f["total_s"]) for f in linear_paper],
+                             [float(f["total_s"]) for f in reference]), "ratio", "lower")
     return out
 
 
@@ -250,11 +340,12 @@ def bench_graph(
     }
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
-    fresh = first_calls(name, data, contenders, fresh_rounds)
+    fresh = first_calls(name, data, contenders, fresh_rounds, reference=True)
     runs, ref, ref_rounds = time_contenders(graph, contenders, repeats,
                                             physical_reference(graph))
+    out.update(reference_first_call_metrics(name, fresh[REFERENCE], fresh.get("linear-paper")))
     for k, v in ref.items():
-        out[f"{g}.reference.{k}"] = Metric(v, "s", "lower")
+        out[f"{g}.{REFERENCE}.{k}"] = Metric(v, "s", "lower")
     for c in contenders:
         r = runs[c.label]
         k = metric_key(name, c.label)
@@ -273,8 +364,8 @@ def bench_graph(
             out[f"{k}.ate_truth_m"] = Metric(trajectory_error(est.poses, graph.truth).ate_rmse,
                                              "m", "lower")
     out.update(ratio_metrics(name, "ratio",
-                             {label: [float(f["total_s"]) for f in figures]
-                              for label, figures in fresh.items()}))
+                             {c.label: [float(f["total_s"]) for f in fresh[c.label]]
+                              for c in contenders}))
     repeat_rounds = {c.label: runs[c.label]["total"] for c in contenders}
     out.update(ratio_metrics(name, "ratio_repeat", repeat_rounds))
     if "linear-paper" in repeat_rounds and ref_rounds:
@@ -316,8 +407,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         meta = bench_metadata({
             "repeats": args.repeats, "warmup": 1, "statistic": "median", "blas_pinned": 1,
             "blas_threads": 1, "headline": "first_s", "fresh_rounds": args.fresh_rounds,
-            "first_call": "the first call on the graph in a fresh process per contender and "
-                          f"graph, after a warm-up solve of a generated {WARMUP_POSES}-pose "
+            "first_call": "the first call on the graph in a fresh process per contender (and "
+                          "the physical reference) and graph, after a warm-up solve of a "
+                          f"generated {WARMUP_POSES}-pose "
                           "graph of another structure (intel-like for manhattan-like graphs, "
                           "manhattan-like for intel-like)",
             "contenders": [dataclasses.asdict(c) for c in contenders],

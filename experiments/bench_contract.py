@@ -4,15 +4,21 @@ A benchmark result is a JSON object `{"meta": {...}, "metrics": {KEY: {"value", 
 "better"}}}`. Keys are stable dotted names, `GRAPH.CONTENDER.FIGURE` (`city10000.linear_best.
 first_s`, the headline: the first call in a fresh process after a warm-up on another graph;
 `city10000.linear_best.total_s`, the repeat median in one process; `city10000.linear_best.
-f_ratio`), `GRAPH.ratio.NAME` for the ratios of the first calls
-(`city10000.ratio.gtsam_lm_over_linear_best`) or `GRAPH.ratio_repeat.NAME` for the ratios of
-the repeat medians of contenders run in the same process. `unit` is "s", "MB", "m", "ratio" or
+f_ratio`), `GRAPH.reference.FIGURE` for the physical reference
+(the paper preset's equation build plus one CHOLMOD factorization: `first_s`, `first_build_s`,
+`first_factor_s`, its first call in a fresh process measured like the contenders'; `total_s`,
+`build_s`, `factor_s`, its repeat medians), `GRAPH.ratio.NAME` for the ratios of the first
+calls (`city10000.ratio.gtsam_lm_over_linear_best`; `city10000.ratio.
+linear_paper_over_reference`, linear-paper's first call over the reference's, the headline
+against the reference) or `GRAPH.ratio_repeat.NAME` for the ratios of the repeat medians of
+contenders (and the reference) run in the same process. `unit` is "s", "MB", "m", "ratio" or
 "count"; `better` is "lower", "higher" or "none".
 
 `compare(current, baseline, tolerance)` lists the gated figures (`gated`: unit "ratio", the
 first-call ratios and f/f*, both machine-independent; not the `ratio_repeat` ones, which
 measure caches a user solving a graph once never has) that are worse than the baseline's by
-more than `tolerance` (relative, in the figure's `better` direction). Times in seconds are not
+more than `tolerance` (relative, in the figure's `better` direction); a key missing from either
+side (a figure newer than the baseline) is not compared. Times in seconds are not
 compared by default: they depend on the machine and its load. A result's `meta` (where it ran) is
 `experiments.environment.bench_metadata`'s.
 """

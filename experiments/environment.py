@@ -3,10 +3,11 @@
 
 `environment()` (env.json): package versions, Python, CPU, the BLAS/OpenMP libraries loaded
 with their thread counts (threadpoolctl), the thread-count environment variables, CHOLMOD
-availability, and the commit of the code with whether the working tree had uncommitted changes
-to tracked files. `bench_metadata(extra)` (the `meta` of `python -m experiments.bench`): date,
-commit ("+dirty" with any change, untracked files included), Python, platform, cores, load
-average, the benchmark's package versions, CHOLMOD, the BLAS pools, plus `extra`.
+availability, the allocator policy (`linslam.allocator`), and the commit of the code with
+whether the working tree had uncommitted changes to tracked files. `bench_metadata(extra)`
+(the `meta` of `python -m experiments.bench`): date, commit ("+dirty" with any change,
+untracked files included), Python, platform, cores, load average, the benchmark's package
+versions, CHOLMOD, the allocator policy, the BLAS pools, plus `extra`.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from linslam.allocator import allocator_policy
 
 PACKAGES = ("linslam", "numpy", "scipy", "gtsam", "pandas", "pyarrow", "pyproj", "matplotlib",
             "threadpoolctl", "tqdm", "scikit-sparse", "dask", "distributed", "psutil")
@@ -107,6 +110,7 @@ def environment() -> dict[str, Any]:
         "cholmod": cholmod_available(),
         "thread_pools": blas_info(),
         "thread_variables": {k: os.environ.get(k) for k in THREAD_VARIABLES},
+        "allocator": allocator_policy(),
         "git": git_state(),
     }
 
@@ -126,7 +130,8 @@ def commit_label(root: Path | None = None) -> str:
 
 def bench_metadata(extra: dict[str, Any]) -> dict[str, Any]:
     """A benchmark result's `meta`: date, commit, Python, machine, load, versions, CHOLMOD,
-    BLAS threads (as threadpoolctl reports them), plus `extra`."""
+    the allocator policy (`linslam.allocator`), BLAS threads (as threadpoolctl reports them),
+    plus `extra`."""
     from threadpoolctl import threadpool_info
 
     return {
@@ -138,6 +143,7 @@ def bench_metadata(extra: dict[str, Any]) -> dict[str, Any]:
         "load_average": list(os.getloadavg()),
         "versions": {d: _version(d) or "not installed" for d in BENCH_PACKAGES},
         "cholmod_available": cholmod_available(),
+        "allocator": allocator_policy(),
         "blas": [{"api": p.get("internal_api"), "threads": p.get("num_threads"),
                   "library": p.get("filepath")} for p in threadpool_info()],
         **extra,

@@ -6,8 +6,10 @@ import json
 
 import pytest
 
-from experiments import bench
+from experiments import bench, bench_contract
 from experiments.bench_contract import Metric, compare, load_metrics, metric_key
+from linslam.errors import SolverError
+from linslam.linear.sparse_solve import cholmod_available
 
 
 def write(path, metrics: dict[str, tuple[float, str, str]]):
@@ -150,7 +152,7 @@ def test_compare_gates_on_first_call_ratios_not_on_repeat_ratios():
 
 @pytest.mark.slow
 def test_bench_graph_key_contract_on_a_tiny_generated_graph(tmp_path):
-    contenders = [bench.Contender(n, n, {}) for n in ("linear-best", "gtsam-lm")]
+    contenders = [bench.Contender(n, n, {}) for n in ("linear-best", "gtsam-lm", "linear-paper")]
     out, _ = bench.bench_graph("manhattan-60", tmp_path, contenders, repeats=1, rss=True)
     for c in ("linear_best", "gtsam_lm"):
         for figure in ("first_s", "first_setup_s", "first_solve_s", "total_s", "cold_s",
@@ -159,3 +161,154 @@ def test_bench_graph_key_contract_on_a_tiny_generated_graph(tmp_path):
         assert out[f"manhattan_60.{c}.solve_rss_mb"].value > 0
     assert "manhattan_60.ratio.gtsam_lm_over_linear_best" in out
     assert "manhattan_60.ratio_repeat.gtsam_lm_over_linear_best" in out
+    # the reference's first call, from its own fresh process (one round: the ratio is the
+    # round's own)
+    ref = "manhattan_60.reference"
+    assert out[f"{ref}.first_build_s"].value > 0
+    if cholmod_available():
+        assert out[f"{ref}.first_factor_s"].value > 0
+        assert out[f"{ref}.first_s"].value == pytest.approx(
+            out[f"{ref}.first_build_s"].value + out[f"{ref}.first_factor_s"].value)
+        ratio = out["manhattan_60.ratio.linear_paper_over_reference"]
+        assert (ratio.unit, ratio.better) == ("ratio", "lower")
+        assert ratio.value == pytest.approx(out["manhattan_60.linear_paper.first_s"].value
+                                            / out[f"{ref}.first_s"].value)
+        assert "manhattan_60.ratio_repeat.linear_paper_over_reference" in out
+
+
+def reference_figures(build_s: float, factor_s: float | None) -> dict[str, object]:
+    """A fresh reference process's answer (no "factor" part when `factor_s` is None)."""
+    out: dict[str, object] = {"status": "ok", "build_s": build_s, "warmup": "intel-200"}
+    if factor_s is not None:
+        out.update(factor_s=factor_s, total_s=build_s + factor_s)
+    return out
+
+
+def fake_fresh_processes(monkeypatch, reference: list[dict[str, object]],
+                         totals: dict[str, list[float]]) -> list[str]:
+    """`fresh_reference` and `fresh_solve` answering the given figures in turn; the order in
+    which they were called (the reference as "reference", a contender as its method)."""
+    order: list[str] = []
+    answers = iter(reference)
+    by_method = {m: iter(ts) for m, ts in totals.items()}
+
+    def fake_reference(graph_name, data, timeout=None):
+        order.append("reference")
+        return next(answers)
+
+    def fake_solve(request, timeout=None):
+        assert request.warmup
+        order.append(request.method)
+        return {"status": "ok", **fresh_figures(next(by_method[request.method]))}
+
+    monkeypatch.setattr(bench, "fresh_reference", fake_reference)
+    monkeypatch.setattr(bench, "fresh_solve", fake_solve)
+    return order
+
+
+# per round: reference build + factor 0.25 + 0.75, 1.5 + 0.5, 1 + 3 (totals 1, 2, 4), and
+# linear-paper 3, 2, 10: the per-round ratios 3, 1, 2.5 have the median 2.5, where the ratio of
+# the medians would be 3 / 2 = 1.5 and the medians' sum 1 + 0.75 = 1.75, not the total's 2
+REFERENCE_ROUNDS = [reference_figures(0.25, 0.75), reference_figures(1.5, 0.5),
+                    reference_figures(1.0, 3.0)]
+PAPER_ROUNDS = [3.0, 2.0, 10.0]
+
+
+def test_the_reference_first_call_ratio_is_the_paired_median_of_the_rounds(monkeypatch,
+                                                                            tmp_path):
+    order = fake_fresh_processes(monkeypatch, REFERENCE_ROUNDS,
+                                 {"linear-paper": PAPER_ROUNDS, "gtsam-lm": [9.0, 9.0, 9.0]})
+    contenders = [bench.Contender(n, n, {}) for n in ("linear-paper", "gtsam-lm")]
+    fresh = bench.first_calls("manhattan-30", tmp_path, contenders, 3, reference=True)
+    # interleaved round-robin: a slow spell weighs on the reference and the contenders alike
+    assert order == ["reference", "linear-paper", "gtsam-lm"] * 3
+    assert fresh[bench.REFERENCE] == REFERENCE_ROUNDS
+    out = bench.reference_first_call_metrics("manhattan-30", fresh[bench.REFERENCE],
+                                             fresh["linear-paper"])
+    assert out == {
+        "manhattan_30.reference.first_build_s": Metric(1.0, "s", "lower"),
+        "manhattan_30.reference.first_factor_s": Metric(0.75, "s", "lower"),
+        "manhattan_30.reference.first_s": Metric(2.0, "s", "lower"),
+        "manhattan_30.ratio.linear_paper_over_reference": Metric(2.5, "ratio", "lower"),
+    }
+    # without the contenders' first calls asked for, no reference process runs
+    order.clear()
+    fake_fresh_processes(monkeypatch, [], {"linear-paper": [1.0]})
+    assert bench.REFERENCE not in bench.first_calls("manhattan-30", tmp_path, contenders[:1], 1)
+
+
+def test_without_a_factor_part_the_reference_first_call_has_no_total_and_no_ratio():
+    rounds = [reference_figures(0.5, None), reference_figures(0.25, None),
+              reference_figures(1.0, None)]
+    out = bench.reference_first_call_metrics("intel", rounds,
+                                             [fresh_figures(t) for t in PAPER_ROUNDS])
+    assert out == {"intel.reference.first_build_s": Metric(0.5, "s", "lower")}
+
+
+def test_a_failed_reference_process_names_the_reference(monkeypatch, tmp_path):
+    fake_fresh_processes(monkeypatch, [{"status": "failed", "error": "MemoryError: no"}],
+                         {"linear-paper": [1.0]})
+    contenders = [bench.Contender("linear-paper", "linear-paper", {})]
+    with pytest.raises(SolverError, match="physical reference on intel.*MemoryError: no"):
+        bench.first_calls("intel", tmp_path, contenders, 1, reference=True)
+
+
+def test_bench_graph_emits_the_reference_first_call_keys(monkeypatch, tmp_path):
+    """The new keys, units and directions from `bench_graph` on a tiny generated graph, its
+    fresh processes replaced by known figures (the in-process repeats run for real)."""
+    fake_fresh_processes(monkeypatch, REFERENCE_ROUNDS, {"linear-paper": PAPER_ROUNDS})
+    contenders = [bench.Contender("linear-paper", "linear-paper", {})]
+    out, _ = bench.bench_graph("manhattan-30", tmp_path, contenders, repeats=1, rss=False,
+                               fresh_rounds=3)
+    ref = "manhattan_30.reference"
+    assert out[f"{ref}.first_build_s"] == Metric(1.0, "s", "lower")
+    assert out["manhattan_30.linear_paper.first_s"] == Metric(3.0, "s", "lower")
+    # the repeat figures stay as they were, beside the first calls
+    assert out[f"{ref}.build_s"].unit == "s" and out[f"{ref}.build_s"].value > 0
+    if cholmod_available():
+        assert out[f"{ref}.first_factor_s"] == Metric(0.75, "s", "lower")
+        assert out[f"{ref}.first_s"] == Metric(2.0, "s", "lower")
+        assert out["manhattan_30.ratio.linear_paper_over_reference"] == Metric(2.5, "ratio",
+                                                                               "lower")
+        repeat = out["manhattan_30.ratio_repeat.linear_paper_over_reference"]
+        assert (repeat.unit, repeat.better) == ("ratio", "lower") and repeat.value > 0
+        assert out[f"{ref}.total_s"].value > 0
+    else:
+        assert "manhattan_30.ratio.linear_paper_over_reference" not in out
+
+
+def test_the_reference_task_times_build_and_factor_after_a_warm_up(tmp_path):
+    out = bench.reference_once("manhattan-40", str(tmp_path))
+    assert out["status"] == "ok" and out["poses"] == 40
+    assert out["warmup"] == "intel-200"  # the other structure's warm-up, as the contenders'
+    assert out["build_s"] > 0
+    if cholmod_available():
+        assert out["factor_s"] > 0
+        assert out["total_s"] == out["build_s"] + out["factor_s"]
+    else:
+        assert "factor_s" not in out and "total_s" not in out
+
+
+def test_the_reference_task_without_cholmod_times_the_build_alone(monkeypatch, tmp_path):
+    monkeypatch.setattr(bench, "cholmod_available", lambda: False)
+    out = bench.reference_once("intel-40", str(tmp_path))
+    assert out["status"] == "ok" and out["warmup"] == "manhattan-200"
+    assert out["build_s"] > 0 and "factor_s" not in out and "total_s" not in out
+
+
+def test_compare_gates_the_first_call_reference_ratio_and_skips_it_when_the_baseline_lacks_it(
+        tmp_path, capsys):
+    key = "intel.ratio.linear_paper_over_reference"
+    assert bench_contract.gated(key)
+    assert not bench_contract.gated("intel.ratio_repeat.linear_paper_over_reference")
+    with_key = dict(BASE, **{key: (1.2, "ratio", "lower")})
+    baseline = write(tmp_path / "base.json", with_key)
+    worse = write(tmp_path / "worse.json", dict(BASE, **{key: (1.5, "ratio", "lower")}))
+    assert bench.main(["--compare", str(baseline), "--current", str(worse)]) == 1
+    assert f"REGRESSION {key}: 1.2 -> 1.5 (+25.0 % worse)" in capsys.readouterr().err
+    within = write(tmp_path / "within.json", dict(BASE, **{key: (1.4, "ratio", "lower")}))
+    assert bench.main(["--compare", str(baseline), "--current", str(within)]) == 0
+    # a baseline taken before the key existed: the current figure is not compared
+    old = write(tmp_path / "old.json", BASE)
+    assert bench.main(["--compare", str(old), "--current", str(worse)]) == 0
+    assert compare(load_metrics(worse), load_metrics(old)) == []

@@ -84,10 +84,13 @@ def test_fresh_solve_reports_time_phases_memory_and_accuracy():
 def test_the_environment_records_its_keys():
     env = environment.environment()
     assert {"time_utc", "python", "platform", "cpu", "cpu_count", "packages", "cholmod",
-            "thread_pools", "thread_variables", "git"} <= set(env)
+            "thread_pools", "thread_variables", "allocator", "git"} <= set(env)
+    assert env["allocator"]["policy"] in ("keep", "system", "unavailable")
     meta = environment.bench_metadata({"repeats": 5})
     assert set(meta) == {"date_utc", "commit", "python", "platform", "cpu_count",
-                         "load_average", "versions", "cholmod_available", "blas", "repeats"}
+                         "load_average", "versions", "cholmod_available", "allocator", "blas",
+                         "repeats"}
+    assert meta["allocator"] == env["allocator"]
     assert set(meta["versions"]) == set(environment.BENCH_PACKAGES)
     assert all(isinstance(v, str) for v in meta["versions"].values())
     assert meta["commit"] == "unknown" or len(meta["commit"].removesuffix("+dirty")) == 40

@@ -58,3 +58,21 @@ def test_the_block_is_replaced_between_markers(tmp_path):
 def test_the_committed_readme_is_up_to_date():
     text = records.README.read_text(encoding="utf-8")
     assert records.replace_block(text, records.render()) == text
+
+
+def test_the_reference_ratios_are_listed_with_the_first_calls_and_with_the_repeats(tmp_path):
+    paths = small_inputs(tmp_path)
+    bench = json.loads(paths["bench"].read_text())
+    bench["metrics"].update({
+        "intel.ratio.linear_paper_over_reference": {"value": 1.375, "unit": "ratio",
+                                                    "better": "lower"},
+        "intel.ratio_repeat.linear_paper_over_reference": {"value": 1.125, "unit": "ratio",
+                                                           "better": "lower"},
+        "intel.reference.first_s": {"value": 0.02, "unit": "s", "better": "lower"}})
+    paths["bench"].write_text(json.dumps(bench))
+    text = records.render(**paths)
+    first, repeat = text.split("### Scaling")[0].split("Paired ratios of the repeats")
+    assert "| intel | linear_paper_over_reference | 1.375 |" in first.split("first calls")[1]
+    assert "| intel | linear_paper_over_reference | 1.125 |" in repeat
+    assert "1.125" not in first and "1.375" not in repeat
+    assert "| intel | reference |" not in text  # the reference is no contender row

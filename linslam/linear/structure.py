@@ -6,12 +6,13 @@ pose graph: the complex virtual-point system (2 unknowns per node), the position
 block removed. All three have the node graph's pattern expanded by a k x k block, so one
 fill-reducing ordering of the n-node graph (`node_ordering`), expanded per block, serves them
 all. `block_pattern` turns it into a `BlockPattern`: the CSC pattern of the reduced,
-permuted normal matrix and the position of every entry of every edge's 2k x 2k block in it,
-so a normal matrix is assembled by one sparse product (`BlockPattern.operator`, cached with the
-pattern and built when a pattern's second real (or complex) matrix is assembled: the first of
-each kind, and every one of very large graphs, is one `bincount` (two for complex blocks), which
-sums the same entries in the same order) and never
-sliced (`H[keep][:, keep]`).
+permuted normal matrix (SciPy's conversion of the node pattern as a block-sparse matrix) and
+the node-level block entry behind each of its entries, so a normal matrix is never sliced
+(`H[keep][:, keep]`): its first assembly of each kind (real, complex), and every one of very
+large graphs, sums the edges' blocks per node pair and block component (`np.bincount` over the
+4 m node pairs, k^2 of them) and later ones are one sparse product (`BlockPattern.operator`,
+built on the second and cached with the pattern), which sums the same entries in the same
+order. A structure solved once so never forms an index of the m 4 k^2 block entries.
 Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
 noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
 caches the symbolic factorization by the pattern in the same way.
@@ -182,13 +183,25 @@ def _operator_layout(
 
 
 @cache
-def mirrored(k: int) -> tuple[IntArray, IntArray]:
-    """`BlockPattern.targets`' column layout: (columns of the upper-triangle entries (m,
-    k (2k + 1)), flat positions in a 2k x 2k block) of each of its 4 k^2 entries, the upper
-    triangle then each off-diagonal entry again, for its mirror."""
-    rows, cols, off = triangle(k)
-    columns = np.concatenate([np.arange(len(rows)), np.flatnonzero(off)])
-    return columns, (rows * 2 * k + cols)[columns]
+def _node_layout(k: int) -> tuple[IntArray, FloatArray]:
+    """Where `BlockPattern`'s node-level assembly reads each block entry: for each component
+    c = a k + b of a node-level k x k block (a the column's component, b the row's) and each
+    (row end, column end) pair of an edge, (0, 0), (0, 1), (1, 0), (1, 1): (the column of the
+    upper-triangle layout (m, k (2k + 1)) holding entry (k row_end + b, k column_end + a) of
+    the 2k x 2k block, or its mirror's below the diagonal, (k^2, 4); the sign of its imaginary
+    part, -1 for a mirror (conjugated), 0 on the block's diagonal (rounding, dropped), else 1,
+    (k^2, 4))."""
+    rows, cols, _ = triangle(k)
+    column_of = {(int(r), int(c)): u for u, (r, c) in enumerate(zip(rows, cols, strict=True))}
+    source = np.empty((k * k, 4), dtype=np.int64)
+    sign = np.empty((k * k, 4))
+    for a in range(k):
+        for b in range(k):
+            for p, (end_r, end_c) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+                row, col = k * end_r + b, k * end_c + a
+                source[a * k + b, p] = column_of[(min(row, col), max(row, col))]
+                sign[a * k + b, p] = 1.0 if row < col else (0.0 if row == col else -1.0)
+    return source, sign
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,17 +222,17 @@ class BlockPattern:
     """CSC column pointers of the full symmetric pattern (size + 1,)."""
     indices: SparseIndexArray
     """CSC row indices, sorted within each column."""
-    targets: IntArray
-    """(m 4 k^2,) raveled from (m, 4 k^2): the data position of each upper-triangle entry of
-    the edges' 2k x 2k blocks (`np.triu_indices(2k)` order), then of the mirror image below the
-    diagonal of each off-diagonal one (same order, diagonal skipped); nnz for entries on the
-    fixed node (dropped)."""
+    position: SparseIndexArray
+    """(nnz,) the node-level block entry each data entry holds: e k^2 + a k + b for entry
+    (k r + b, k c + a), e the node-level data position of node pair (r, c) (`nodes`)."""
+    nodes: NodePattern
+    """The node-level pattern it expands."""
     key: bytes
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
     assemblies: list[int] = field(default_factory=lambda: [0, 0], repr=False)
     """How many real and complex matrices were assembled in this pattern (mutable counts): the
-    first of each kind is scattered by `np.bincount`, later ones by `operator` or
-    `complex_operator` (`upper_matrix`)."""
+    first of each kind is summed at the node level (`np.bincount` per block component), later
+    ones by `operator` or `complex_operator` (`upper_matrix`)."""
 
     @property
     def size(self) -> int:
@@ -237,50 +250,90 @@ class BlockPattern:
         definite, and one triangle mirrored is exactly Hermitian.
         """
         B = np.asarray(blocks)
-        if self.assembled_by_operator:
-            return self.upper_matrix(np.take(B.reshape(len(B), -1), upper_flat(self.k), axis=1))
-        return self._scatter(np.take(B.reshape(len(B), -1), mirrored(self.k)[1], axis=1))
+        return self.upper_matrix(np.take(B.reshape(len(B), -1), upper_flat(self.k), axis=1))
 
     def upper_matrix(self, upper: NDArray) -> sp.csc_matrix:
         """The normal matrix from the upper triangles (m, k (2k + 1)) of the per-edge blocks, in
-        `np.triu_indices(2k)` order, real or complex: each entry is scattered to its place and,
-        conjugated, to its mirror, so the result is exactly Hermitian by construction (the
+        `np.triu_indices(2k)` order, real or complex: each entry is summed at its place and,
+        conjugated, at its mirror, so the result is exactly Hermitian by construction (the
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
         is_complex = np.iscomplexobj(U)
         first = self.assemblies[is_complex] == 0
         self.assemblies[is_complex] += 1
-        # building an operator costs more than a few bincounts: a structure solved once never
-        # needs it, and both sum every entry in the same order (the same matrix, bit for bit)
+        # building an operator costs more than summing at the node level: a structure solved
+        # once never needs it, and both sum every entry in the same order (the same matrix,
+        # bit for bit)
         built = ("complex_operator" if is_complex else "operator") in self.__dict__
         if not self.assembled_by_operator or (first and not built):
-            return self._scatter(np.take(U, mirrored(self.k)[0], axis=1))
-        if is_complex:
+            data = self._node_sums(U)
+        elif is_complex:
             # one real product on the interleaved (real, imaginary) parts, none copied
             parts = np.ascontiguousarray(U, dtype=np.complex128).view(np.float64).ravel()
-            data = (self.complex_operator @ parts).view(np.complex128)
+            data = (self.complex_operator @ parts).view(np.complex128)[:-1]
         else:
             assert self.operator is not None
-            data = self.operator @ np.asarray(U, dtype=np.float64).ravel()
-        M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
+            data = (self.operator @ np.asarray(U, dtype=np.float64).ravel())[:-1]
+        M = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
         M.has_sorted_indices = True  # the pattern's rows are sorted: spares SciPy's check
         return M
 
+    def _node_sums(self, upper: NDArray) -> NDArray:
+        """The matrix's data from the upper triangles: per component of the node-level k x k
+        blocks, one `np.bincount` over the edges' four node pairs (`NodePattern.slots`), in
+        edge order as the operators sum, then put in CSC order (`position`). No per-entry
+        index array of the edges' blocks is formed."""
+        k = self.k
+        source, sign = _node_layout(k)
+        slots = self.nodes.slots
+        length = len(self.nodes.rows) + 1
+        is_complex = np.iscomplexobj(upper)
+        sums = np.empty((length - 1, k * k), dtype=np.complex128 if is_complex else np.float64)
+        for c in range(k * k):
+            w = np.take(upper, source[c], axis=1)  # (m, 4), edge-major like `slots`
+            real = np.bincount(slots, w.real.ravel(), length)[:-1]
+            if is_complex:
+                imag = w.imag * sign[c]
+                sums[:, c] = real + 1j * np.bincount(slots, imag.ravel(), length)[:-1]
+            else:
+                sums[:, c] = real
+        return np.take(sums.reshape(-1), self.position)
+
     @property
     def assembled_by_operator(self) -> bool:
-        """True when matrices are assembled by the cached sparse operators (at most
-        `OPERATOR_MAX` block entries), else by `np.bincount`."""
-        return len(self.targets) <= OPERATOR_MAX
+        """True when matrices after the first are assembled by the cached sparse operators (at
+        most `OPERATOR_MAX` block entries, m 4 k^2), else summed at the node level."""
+        return len(self.nodes.q) * 4 * self.k * self.k <= OPERATOR_MAX
+
+    @cached_property
+    def targets(self) -> IntArray:
+        """(m 4 k^2,) raveled from (m, 4 k^2): the data position of each upper-triangle entry of
+        the edges' 2k x 2k blocks (`np.triu_indices(2k)` order), then of the mirror image below
+        the diagonal of each off-diagonal one (same order, diagonal skipped); nnz for entries
+        on the fixed node (dropped). The operators' layout, built with them."""
+        k = self.k
+        nnz = self.nnz
+        at = np.empty(nnz + k * k, dtype=np.int64)  # node-level block entry -> data position
+        at[np.asarray(self.position)] = np.arange(nnz)
+        at[nnz:] = nnz  # the held pairs' slot (`NodePattern.slots`) and its components
+        up_r, up_c, off = triangle(k)
+        rows = np.concatenate([up_r, up_c[off]])
+        cols = np.concatenate([up_c, up_r[off]])
+        pair = 2 * (rows // k) + cols // k  # (end_r, end_c) as a flat index into (2, 2)
+        slots = self.nodes.slots.reshape(-1, 4)
+        entry = np.take(slots * (k * k), pair, axis=1)
+        entry += (cols % k) * k + rows % k
+        return np.take(at, entry.reshape(-1))
 
     @cached_property
     def operator(self) -> sp.csr_matrix | None:
         """S, sparse (nnz + 1, m k (2k + 1)): the map from the raveled upper triangles of the
         edges' real blocks to the matrix's data, which adds each entry at its place and each
         off-diagonal one again at its mirror; row nnz collects the entries on the held node,
-        dropped. A sparse product sums in C what `np.bincount` would (half the time on
-        city10000's systems). Built from `targets` in O(entries), no sort. None above
-        `OPERATOR_MAX` entries, where its memory (12 bytes an entry) is not worth it and
-        `targets` are scattered by `np.bincount` instead."""
+        dropped. A sparse product sums in C what the node-level sums do in several passes.
+        Built from `targets` in O(entries), no sort. None above `OPERATOR_MAX` entries, where
+        its memory (12 bytes an entry) is not worth it and every matrix is summed at the node
+        level instead."""
         return self._operator(complex_parts=False)
 
     @cached_property
@@ -324,21 +377,6 @@ class BlockPattern:
     def diagonal(self, M: sp.csc_matrix) -> FloatArray:
         """The real diagonal of a matrix assembled in this pattern (`upper_matrix`)."""
         return np.asarray(M.data[self.diagonal_at].real, dtype=np.float64)
-
-    def _scatter(self, both: NDArray) -> sp.csc_matrix:
-        """The matrix from `targets`' (m, 4 k^2) layout: the upper-triangle entries, then the
-        off-diagonal ones again for their mirrors (conjugated here)."""
-        length = self.nnz + 1
-        data = np.bincount(self.targets, both.real.ravel(), length)
-        if np.iscomplexobj(both):
-            n_up, off = self.k * (2 * self.k + 1), triangle(self.k)[2]
-            imag = np.ascontiguousarray(both.imag)
-            imag[:, :n_up][:, ~off] = 0.0
-            imag[:, n_up:] *= -1.0
-            data = data + 1j * np.bincount(self.targets, imag.ravel(), length)
-        M = sp.csc_matrix((data[:-1], self.indices, self.indptr), shape=(self.size, self.size))
-        M.has_sorted_indices = True
-        return M
 
     def gather(self, full: NDArray) -> NDArray:
         """The reduced, permuted entries of a full node-major vector (n k,) or block (n k, r)."""
@@ -416,6 +454,13 @@ class NodePattern:
     def size(self) -> int:
         return int(len(self.ptr) - 1)
 
+    @cached_property
+    def slots(self) -> IntArray:
+        """(4 m,) raveled from (m, 4): `q` with the held pairs sent to one slot past the last
+        (len(rows)), which the node-level sums drop."""
+        q4 = self.q.reshape(-1)
+        return np.where(q4 < 0, len(self.rows), q4)
+
 
 _NODE_PATTERNS: LRU[NodePattern] = LRU()
 
@@ -469,59 +514,28 @@ def block_pattern(
 
     The pattern is the node graph's (reduced, permuted) pattern with every entry expanded to a
     dense k x k block, so it is computed from the node-level pattern (`node_pattern`, shared by
-    every k) arithmetically, never from the m (2k)^2 unknown pairs.
+    every k), never from the m (2k)^2 unknown pairs: as a block-sparse (BSR) matrix of the
+    node pattern whose k x k blocks hold their own entries' positions, converted to CSR by
+    SciPy (in C). The pattern is symmetric, so the CSR rows are the CSC columns, and the data
+    says which node-level block entry lands where (`BlockPattern.position`).
     """
     key = (edges_key(i, j, n), k, fixed, ordering)
     hit = _PATTERNS.fetch(key)
     if hit is not None:
         return hit
     nodes = node_pattern(i, j, n, fixed, ordering)
-    rank, q, node_rows, node_ptr = nodes.rank, nodes.q, nodes.rows, nodes.ptr
-    a = np.arange(k)
-    index = expand_rank(rank, k)
-    N = nodes.size
-    size = k * N
-    counts = np.diff(node_ptr)
-    # block level: column (c, b) holds, for each node row r of node column c in order, the
-    # rows k r + a; entry (r, a; c, b) sits at k^2 ptr[c] + k t + b k count[c] + a, t the
-    # position of r in column c
-    col_counts = np.repeat(k * counts, k)
-    indptr = np.concatenate([[0], np.cumsum(col_counts)]).astype(np.int64)
-    nnz = int(indptr[-1])
-    expanded = (k * node_rows[:, None] + a).reshape(-1)  # node column c's rows, k each
-    start = k * node_ptr[np.arange(size) // k] - indptr[:-1]  # per block column
-    indices = np.take(expanded, np.arange(nnz) + np.repeat(start, col_counts))
-    # every edge's 2k x 2k block, (end, component) by (end, component), ends (i, j)
-    m = len(q)
-    column_node = np.maximum(np.stack([rank[np.asarray(i)], rank[np.asarray(j)]], axis=1), 0)
-    stride = k * counts[column_node]  # (m, 2): the rows of each end's block column
-    # entry (row, col) of the 2k x 2k block, row = k end_r + a, col = k end_c + b, sits at
-    # base[end_r, end_c] + b stride[end_c] + a, base = k^2 ptr[c] + k (q - ptr[c]) for the
-    # pair's node column c; all on (m, 4) and (m, 4 k^2) arrays (broadcasts over (m, 2, 2)
-    # blocks run short inner loops, slower than the gathers); the upper triangle, then the
-    # mirrors
-    base = k * q.reshape(m, 4) + (k * k - k) * np.take(node_ptr[column_node], [0, 1, 0, 1], 1)
-    up_r, up_c, off = triangle(k)
-    rows = np.concatenate([up_r, up_c[off]])
-    cols = np.concatenate([up_c, up_r[off]])
-    pair = 2 * (rows // k) + cols // k  # (end_r, end_c) as a flat index into (2, 2)
-    targets = np.take(base, pair, axis=1)  # (m, 4 k^2)
-    within = np.take(stride, cols // k, axis=1)
-    within *= cols % k
-    within += rows % k
-    targets += within
-    held = q.reshape(m, 4) < 0  # only the few edges on the held node have such pairs
-    on_held = np.flatnonzero(held.any(axis=1))
-    targets[on_held] = np.where(held[on_held][:, pair], nnz, targets[on_held])
-    targets = targets.reshape(-1)
+    size = k * nodes.size
+    entries = len(nodes.rows) * k * k
+    position_type = np.int32 if entries < np.iinfo(np.int32).max else np.int64
+    # block row c of the BSR matrix is node column c: its block (a, b) is the CSC entry of
+    # column k c + a and row k r + b
+    blocks = np.arange(entries, dtype=position_type).reshape(-1, k, k)
+    csr = sp.bsr_matrix((blocks, nodes.rows, nodes.ptr), shape=(size, size)).tocsr()
     # SciPy keeps int32 indices while they fit and would convert int64 ones on every matrix
-    csc_indptr: SparseIndexArray = indptr.astype(np.int32)
-    csc_indices: SparseIndexArray = indices.astype(np.int32)
-    if nnz >= np.iinfo(np.int32).max:
-        csc_indptr, csc_indices = indptr.astype(np.int64), indices.astype(np.int64)
     digest = hashlib.blake2b(key[0] + repr(key[1:]).encode(), digest_size=16).digest()
     pattern = BlockPattern(
-        n, k, fixed, index, csc_indptr, csc_indices, np.asarray(targets, dtype=np.int64), digest
+        n, k, fixed, expand_rank(nodes.rank, k), csr.indptr, csr.indices, csr.data, nodes,
+        digest,
     )
     return _PATTERNS.store(key, pattern)
 

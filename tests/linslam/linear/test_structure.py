@@ -241,7 +241,8 @@ def test_auto_ordering_is_amd_on_the_node_graph_below_metis_above(monkeypatch):
 
 @pytest.mark.parametrize("k", [1, 2, 3])
 @pytest.mark.parametrize("complex_blocks", [False, True])
-def test_the_sparse_operator_assembles_what_bincount_scatters(k, complex_blocks, monkeypatch):
+def test_the_sparse_operator_assembles_what_the_node_level_sums_give(k, complex_blocks,
+                                                                    monkeypatch):
     from linslam.linear.gauss_newton import edge_normal_blocks
 
     g = noisy_graph(3)
@@ -259,12 +260,13 @@ def test_the_sparse_operator_assembles_what_bincount_scatters(k, complex_blocks,
     with_operator = pattern.upper_matrix(upper)
     monkeypatch.setattr(structure, "OPERATOR_MAX", 0)
     fresh = structure.BlockPattern(pattern.n, pattern.k, pattern.fixed, pattern.index,
-                                   pattern.indptr, pattern.indices, pattern.targets, pattern.key)
+                                   pattern.indptr, pattern.indices, pattern.position,
+                                   pattern.nodes, pattern.key)
     assert fresh.operator is None
-    with_bincount = fresh.upper_matrix(upper)
+    with_node_sums = fresh.upper_matrix(upper)
     dense = with_operator.toarray()
-    np.testing.assert_allclose(dense, with_bincount.toarray(), rtol=1e-13,
-                               atol=1e-13 * np.abs(dense).max())
+    # the same entries summed in the same order (edge by edge): the same matrix, bit for bit
+    np.testing.assert_array_equal(dense, with_node_sums.toarray())
     assert np.array_equal(dense, dense.conj().T)
     assert np.all(np.diag(dense).imag == 0)
     # full blocks read through their upper triangle give the same matrix
@@ -298,7 +300,7 @@ def test_edges_key_is_remembered_per_array_object_and_edges_are_read_only():
 @pytest.mark.parametrize("k", [1, 2, 3])
 @pytest.mark.parametrize("fixed", [0, 6, 29, -1])
 @pytest.mark.parametrize("complex_blocks", [False, True])
-def test_first_matrix_of_each_kind_is_scattered_and_equals_the_operators_bit_for_bit(
+def test_first_matrix_of_each_kind_is_summed_at_nodes_and_equals_the_operators_bit_for_bit(
     k, fixed, complex_blocks
 ):
     g = noisy_graph(4)
@@ -338,4 +340,22 @@ def test_caches_hit_on_the_same_edge_list_and_miss_on_another():
     solve_linear(other, best_preset())
     assert len(structure._ORDERINGS) == 2 * sizes[0]
     assert len(structure._PATTERNS) == 2 * sizes[1]
+    structure.clear_caches()
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+@pytest.mark.parametrize("fixed", [0, 9, -1])
+def test_the_block_pattern_is_the_node_pattern_expanded_by_k_by_k_blocks(k, fixed):
+    g = noisy_graph(7)
+    structure.clear_caches()
+    pattern = structure.block_pattern(g.i, g.j, g.n_poses, k, fixed, "amd")
+    nodes = pattern.nodes
+    node_matrix = sp.csc_matrix((np.ones(len(nodes.rows)), nodes.rows, nodes.ptr),
+                                shape=(nodes.size, nodes.size))
+    expected = sp.csc_matrix(sp.kron(node_matrix, np.ones((k, k))))
+    expected.sort_indices()
+    assert np.array_equal(pattern.indptr, expected.indptr)
+    assert np.array_equal(pattern.indices, expected.indices)
+    # every node-level block entry lands exactly once
+    assert np.array_equal(np.sort(pattern.position), np.arange(pattern.nnz))
     structure.clear_caches()

@@ -11,8 +11,9 @@ the node-level block entry behind each of its entries, so a normal matrix is nev
 (`H[keep][:, keep]`): its first assembly of each kind (real, complex), and every one of very
 large graphs, sums the edges' blocks per node pair and block component (`np.bincount` over the
 4 m node pairs, k^2 of them) and later ones are one sparse product (`BlockPattern.operator`,
-built on the second and cached with the pattern), which sums the same entries in the same
-order. A structure solved once so never forms an index of the m 4 k^2 block entries.
+built after `OPERATOR_AFTER` of a kind and cached with the pattern), which sums the same
+entries in the same order. A structure solved once so never forms an index of the m 4 k^2
+block entries.
 Both are cached by the edge list (a hash of (i, j, n)), so a sweep over values (seeds of the
 noise, knobs, thresholds) on one graph structure computes them once; `sparse_solve.factorize`
 caches the symbolic factorization by the pattern in the same way.
@@ -52,6 +53,12 @@ METIS_ABOVE = 50_000
 #: `complex_operator` with 7 entries for every 4 of it): 12 bytes an entry, at most 48 (84)
 #: MB, built in O(entries) once per structure
 OPERATOR_MAX = 4_000_000
+
+#: matrices of a kind (real, complex) a pattern sums at the node level before it builds the
+#: sparse operator for the next: one linear-best solve assembles two real matrices in its
+#: 2n position pattern (the position solves before and after the Gauss-Newton step), and a
+#: structure solved once should not pay for an operator it never reuses
+OPERATOR_AFTER = 2
 
 #: "cheapest" ordering: the candidates compared by factor flops
 AUTO_CANDIDATES: tuple[Ordering, ...] = ("amd", "nesdis")
@@ -231,8 +238,8 @@ class BlockPattern:
     """Digest of the pattern, for `sparse_solve.factorize`'s symbolic cache."""
     assemblies: list[int] = field(default_factory=lambda: [0, 0], repr=False)
     """How many real and complex matrices were assembled in this pattern (mutable counts): the
-    first of each kind is summed at the node level (`np.bincount` per block component), later
-    ones by `operator` or `complex_operator` (`upper_matrix`)."""
+    first `OPERATOR_AFTER` of each kind are summed at the node level (`np.bincount` per block
+    component), later ones by `operator` or `complex_operator` (`upper_matrix`)."""
 
     @property
     def size(self) -> int:
@@ -259,13 +266,13 @@ class BlockPattern:
         diagonal's imaginary parts, rounding in a Hermitian product, are dropped)."""
         U = np.asarray(upper)
         is_complex = np.iscomplexobj(U)
-        first = self.assemblies[is_complex] == 0
+        early = self.assemblies[is_complex] < OPERATOR_AFTER
         self.assemblies[is_complex] += 1
         # building an operator costs more than summing at the node level: a structure solved
         # once never needs it, and both sum every entry in the same order (the same matrix,
         # bit for bit)
         built = ("complex_operator" if is_complex else "operator") in self.__dict__
-        if not self.assembled_by_operator or (first and not built):
+        if not self.assembled_by_operator or (early and not built):
             data = self._node_sums(U)
         elif is_complex:
             # one real product on the interleaved (real, imaginary) parts, none copied
@@ -342,8 +349,8 @@ class BlockPattern:
         float64 view of the complex upper triangles), giving the interleaved parts of the
         data: a real part goes to an entry's place and its mirror, an imaginary part to the
         place and, negated, to the mirror (conjugation); a diagonal entry's imaginary part,
-        rounding in a Hermitian product, is dropped. Built when a pattern's second complex
-        matrix is assembled."""
+        rounding in a Hermitian product, is dropped. Built when a pattern assembles a complex
+        matrix after `OPERATOR_AFTER` of them."""
         S = self._operator(complex_parts=True)
         assert S is not None, "no operator above OPERATOR_MAX entries"
         return S

@@ -314,13 +314,14 @@ def test_first_matrix_of_each_kind_is_summed_at_nodes_and_equals_the_operators_b
         upper = upper + 1j * np.where(rows == cols, 0.0, rng.normal(size=upper.shape)) * scale
     name, other = ("complex_operator", "operator") if complex_blocks else ("operator",
                                                                            "complex_operator")
-    first = pattern.upper_matrix(upper)
+    early = [pattern.upper_matrix(upper) for _ in range(structure.OPERATOR_AFTER)]
     assert name not in pattern.__dict__  # a structure solved once never builds it
-    second = pattern.upper_matrix(upper)
+    later = pattern.upper_matrix(upper)
     assert name in pattern.__dict__ and other not in pattern.__dict__
-    assert np.array_equal(first.data, second.data)
-    assert np.array_equal(first.indices, second.indices)
-    assert np.array_equal(first.indptr, second.indptr)
+    for first in early:
+        assert np.array_equal(first.data, later.data)
+        assert np.array_equal(first.indices, later.indices)
+        assert np.array_equal(first.indptr, later.indptr)
     structure.clear_caches()
 
 

@@ -21,11 +21,16 @@ def edge_residuals(graph: PoseGraph, poses: FloatArray) -> FloatArray:
 
 
 def edge_costs(graph: PoseGraph, poses: FloatArray) -> FloatArray:
-    """0.5 * e^T I e per edge, shape (m,) (the quadratic form written out over the symmetric
-    information's six entries: a batched einsum over (m, 3, 3) costs several times more)."""
-    e = edge_residuals(graph, poses)
+    """0.5 * e^T I e per edge, shape (m,)."""
+    return residual_costs(graph.information, edge_residuals(graph, poses))
+
+
+def residual_costs(information: FloatArray, e: FloatArray) -> FloatArray:
+    """0.5 * e^T I e per edge from the residuals e (m, 3) and the information (m, 3, 3) (the
+    quadratic form written out over the symmetric information's six entries: a batched einsum
+    over (m, 3, 3) costs several times more)."""
     x, y, w = e[:, 0], e[:, 1], e[:, 2]
-    info = graph.information.reshape(-1, 9)
+    info = information.reshape(-1, 9)
     return 0.5 * (info[:, 0] * x * x + info[:, 4] * y * y + info[:, 8] * w * w) + (
         info[:, 1] * x * y + info[:, 2] * x * w + info[:, 5] * y * w
     )

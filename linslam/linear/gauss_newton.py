@@ -32,14 +32,14 @@ absolute GPS row the gauge is fixed by the rows and `anchor` may be None (nothin
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 
 from linslam import se2
-from linslam.cost import graph_cost
+from linslam.cost import graph_cost, residual_costs
 from linslam.graph import PoseGraph
 from linslam.linear.laplacian import is_isotropic, translation_laplacian, translation_weights
 from linslam.linear.sparse_solve import Factorization, Solver, factorize, resolve_solver
@@ -133,6 +133,9 @@ class EdgeSystem:
     """H factored (reduced order)."""
     gradient: FloatArray
     """g = sum J^T W r, node-major (n k,)."""
+    cost: float | None = None
+    """The edge terms' objective at the linearisation point, sum 0.5 r^T W r, when the
+    builder computed it (`gauss_newton_system`: GTSAM's objective, from the same residuals)."""
 
     def step(self) -> FloatArray:
         """The Gauss-Newton step x = -H^-1 g, node-major (n k,), zero at the held node."""
@@ -308,12 +311,16 @@ def gauss_newton_system(
     extra: PositionRows | None = None,
     ordering: Ordering = "auto",
 ) -> EdgeSystem:
-    """The factored Gauss-Newton system at `poses` (3 unknowns per node, anchor held)."""
+    """The factored Gauss-Newton system at `poses` (3 unknowns per node, anchor held), with
+    GTSAM's objective at `poses` (`EdgeSystem.cost`, the edges' alone: `objective` adds the
+    `extra` rows' cost) from the residuals it linearises, which `graph_cost` would compute
+    again, bit for bit."""
     e, Ai, Aj = se2.residual_jacobians_at(poses, graph.i, graph.j, graph.measurement)
-    return factor_edge_system(
+    system = factor_edge_system(
         graph.i, graph.j, graph.n_poses, Ai, Aj, graph.information, e, anchor, solver,
         ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
     )
+    return replace(system, cost=float(residual_costs(graph.information, e).sum()))
 
 
 def objective(graph: PoseGraph, poses: FloatArray, extra: PositionRows | None = None) -> float:
@@ -348,7 +355,11 @@ def gauss_newton_step(
     direction (`linslam.linear.truncated`).
     """
     if delta_at is None:
-        delta = gauss_newton_delta(graph, poses, anchor, solver, extra, ordering)
+        system = gauss_newton_system(graph, poses, anchor, solver, extra, ordering)
+        delta = system.step().reshape(-1, 3)
+        if cost_before is None and system.cost is not None:  # the objective at `poses`
+            cost_before = system.cost + (0.0 if extra is None else
+                                         extra.cost(poses[:, 0] + 1j * poses[:, 1]))
     else:
         delta = delta_at(poses)
     if anchor_position is None:

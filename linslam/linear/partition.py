@@ -30,7 +30,7 @@ from linslam import se2
 from linslam.graph import PoseGraph
 from linslam.linear.headings import heading_solve, heading_weights, rotation_cost
 from linslam.linear.sparse_solve import Solver, factorize
-from linslam.linear.structure import Ordering, node_ordering
+from linslam.linear.structure import Ordering, node_adjacency, node_ordering
 from linslam.types import ComplexArray, FloatArray, IntArray
 
 
@@ -84,7 +84,10 @@ def hop_cells(graph: PoseGraph, first_seed: int, radius: int) -> HopCells:
     (each node's shortest path to its seed stays in the cell)."""
     if radius < 1:
         raise ValueError(f"hop_cells: radius must be >= 1, got {radius}")
-    A = adjacency(graph.i, graph.j, graph.n_poses)
+    # the ordering's cached node adjacency (a symmetric pattern: its CSC arrays are its CSR
+    # arrays; the diagonal's self-loops change no hop count)
+    M = node_adjacency(graph.i, graph.j, graph.n_poses)
+    A = sp.csr_matrix((M.data, M.indices, M.indptr), shape=M.shape)
     seeds = np.array([first_seed], dtype=np.int64)
     hops = hops_from(A, first_seed)
     if hops.max() <= radius:  # the common case on small graphs: one breadth-first search

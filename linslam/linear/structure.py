@@ -93,14 +93,24 @@ def edges_key(i: IntArray, j: IntArray, n: int) -> bytes:
     return digest
 
 
+#: `node_adjacency`'s cache, by the graph structure
+_ADJACENCIES: LRU[sp.csc_matrix] = LRU()
+
+
 def node_adjacency(i: IntArray, j: IntArray, n: int) -> sp.csc_matrix:
-    """The n x n pattern of the node graph plus the diagonal (symmetric, values 1)."""
+    """The n x n pattern of the node graph plus the diagonal (symmetric, values 1), cached by
+    the structure: the ordering and the local anchors' partition (`partition.hop_cells`)
+    both read it (read-only)."""
+    key = edges_key(i, j, n)
+    hit = _ADJACENCIES.fetch(key)
+    if hit is not None:
+        return hit
     diag = np.arange(n)
     rows = np.concatenate([i, j, diag])
     cols = np.concatenate([j, i, diag])
     M = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     M.data[:] = 1.0
-    return M
+    return _ADJACENCIES.store(key, M)
 
 
 def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto") -> IntArray:
@@ -550,6 +560,7 @@ def block_pattern(
 def clear_caches() -> None:
     """Forget every cached ordering and pattern (and `sparse_solve`'s symbolic factors)."""
     _ORDERINGS.clear()
+    _ADJACENCIES.clear()
     _EDGE_KEYS.clear()
     _NODE_PATTERNS.clear()
     _PATTERNS.clear()

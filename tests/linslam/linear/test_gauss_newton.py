@@ -189,3 +189,18 @@ def test_the_written_out_normal_blocks_equal_the_batched_products():
     ref = np.einsum("mar,mab,mbc->mrc", J, W3, J).reshape(m, -1)[:, upper_flat(3)]
     np.testing.assert_allclose(edge_normal_upper(Ai, Aj, W3), ref, rtol=1e-12,
                                atol=1e-12 * np.abs(ref).max())
+
+
+def test_the_gauss_newton_system_carries_gtsams_objective_at_its_linearisation_point():
+    from linslam.linear.gauss_newton import gauss_newton_system
+
+    rng = np.random.default_rng(6)
+    g = grid_with_loops(4, 5, noise_rng=rng)
+    g = g.replace(information=correlated_information(rng, g.n_edges))
+    start = se2.compose(g.truth, se2.exp(rng.normal(0, [0.1, 0.1, 0.05], (g.n_poses, 3))))
+    system = gauss_newton_system(g, start, 0)
+    # the same residuals the step linearises: graph_cost's figure, bit for bit
+    assert system.cost == graph_cost(g, start)
+    # and the step's "before" is that figure, as when computed afresh
+    _, before, _, _ = gauss_newton_step(g, start, 0)
+    assert before == graph_cost(g, start)

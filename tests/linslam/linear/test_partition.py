@@ -197,3 +197,19 @@ def test_solve_linear_from_local_anchors_recovers_exact_measurements():
     assert est.diagnostics["virtual_solve"] is False and est.diagnostics["local_anchor_cells"] > 1
     np.testing.assert_allclose(est.poses[:, :2], g.truth[:, :2], atol=1e-7)
     assert np.abs(se2.wrap_angle(est.poses[:, 2] - g.truth[:, 2])).max() < 1e-9
+
+
+def test_the_partition_reads_the_orderings_cached_node_adjacency():
+    from linslam.linear import structure
+
+    g = manhattan(1500, 0.02)
+    structure.clear_caches()
+    cells = hop_cells(g, g.anchor, 10)
+    assert cells.n_cells > 1
+    A = structure.node_adjacency(g.i, g.j, g.n_poses)
+    assert structure.node_adjacency(g.i, g.j, g.n_poses) is A  # one per structure
+    # the diagonal's self-loops change no hop: the hops are those of the plain adjacency
+    expected = dijkstra(adjacency(g.i, g.j, g.n_poses), indices=cells.seeds, unweighted=True,
+                        min_only=True)
+    np.testing.assert_array_equal(cells.hops, expected)
+    structure.clear_caches()

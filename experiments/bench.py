@@ -37,6 +37,13 @@ f/f*). Among them the target against the physical reference,
 call (build + factorization) from the same round, both in fresh processes after the same
 warm-up, so that both pay for fresh memory and cold caches alike; the repeat figure
 `GRAPH.ratio_repeat.linear_paper_over_reference` (below) is shown beside it, not gated.
+On a graph that is a file (the real data sets, not the generated `KIND-N`), each round also
+runs linear-best as a user does, `linslam solve FILE --method linear-best --json` in a new
+process of this interpreter (`cli_solve`, last in the round): `GRAPH.linear_best.cli_total_s`
+is the median of its JSON's `total_s`, and `GRAPH.ratio.linear_best_cli_over_repeat` that
+median over linear-best's repeat median in this process measured the same way (the median of
+the repeats' setup + solve, the estimate's `total_s`), gated like the other `GRAPH.ratio.*`
+though it is a ratio of two medians, not of paired rounds.
 
 Beside it, in this process, the repeat median: every contender runs once (`cold_s`: its first
 call in this process, after the other contenders' and with the graph loaded; CHOLMOD's symbolic
@@ -69,6 +76,7 @@ import dataclasses
 import json
 import os
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -78,8 +86,10 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from datasets import registry
 from datasets.registry import data_dir
 from experiments.bench_contract import (
+    CLI_RATIO,
     TOLERANCE,
     Metric,
     compare,
@@ -94,6 +104,7 @@ from experiments.measure import (
     fresh_solve,
     load_graph,
     release_free_memory,
+    resolve_file,
     run_fresh,
     timed,
     warmup_graph,
@@ -243,16 +254,75 @@ def fresh_reference(graph_name: str, data: Path,
     return run_fresh(reference_once, graph_name, str(data), timeout=timeout)
 
 
+CLI = (sys.executable, "-c", "import sys; from linslam.cli import main; sys.exit(main())")
+"""The `linslam` console script (`linslam = "linslam.cli:main"` in pyproject.toml) run by this
+interpreter, so from this virtualenv (`linslam.cli` is a package without a `__main__`:
+`python -m linslam.cli` does not run)."""
+
+CLI_LABEL = "linear-best (linslam solve)"
+"""linear-best's command-line runs' label in `first_calls`."""
+
+CLI_TIMEOUT_S = 600.0
+"""Seconds a `linslam solve` run may take before `cli_solve` gives up on it."""
+
+
+def graph_file(name: str, data: Path) -> Path | None:
+    """The file `load_graph(name, data)` reads: a registered data set's in `data`
+    (`datasets.registry.path`, an `InputError` when it is missing), a bare `NAME.g2o` in `data`,
+    any other path as given (`resolve_file`); None for a generated `KIND-N` graph."""
+    if name in registry.DATASETS:
+        return registry.path(name, data)
+    if "/" in name or os.sep in name:
+        return resolve_file(name)
+    if Path(name).suffix in (".g2o", ".graph"):
+        return data / name
+    return None
+
+
+def first_line(text: str) -> str:
+    """The first non-blank line of `text`, stripped ("(no output)" when there is none)."""
+    return next((line.strip() for line in text.splitlines() if line.strip()), "(no output)")
+
+
+def cli_solve(graph_name: str, path: Path, timeout: float = CLI_TIMEOUT_S) -> dict[str, Any]:
+    """`linslam solve PATH --method linear-best --json` as a user runs it (`CLI`, a new process,
+    the environment inherited): the JSON summary it prints, with a numeric `total_s`. A
+    `SolverError` naming the graph and the first line of stderr when it exits non-zero, runs
+    past `timeout` seconds or prints no such JSON object."""
+    argv = [*CLI, "solve", str(path), "--method", "linear-best", "--json"]
+    what = f"linear-best on {graph_name}, `linslam solve {path}`"
+    try:
+        proc = subprocess.run(argv, capture_output=True, text=True, check=False, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise SolverError(f"{what}: no answer after {timeout:g} s") from None
+    if proc.returncode != 0:
+        raise SolverError(f"{what}: exit {proc.returncode}: {first_line(proc.stderr)}")
+    try:
+        summary = json.loads(proc.stdout)
+        summary["total_s"] = float(summary["total_s"])
+    except (ValueError, TypeError, KeyError) as err:
+        raise SolverError(f"{what}: unparsable output ({type(err).__name__}: {err}); stderr: "
+                          f"{first_line(proc.stderr)}") from None
+    return dict(summary)
+
+
 def first_calls(graph_name: str, data: Path, contenders: list[Contender], rounds: int,
-                reference: bool = False) -> dict[str, list[dict[str, Any]]]:
+                reference: bool = False, cli: Path | None = None,
+                ) -> dict[str, list[dict[str, Any]]]:
     """Per contender, `rounds` fresh processes' figures (`fresh_solve` with the warm-up), run
     round-robin over the contenders; with `reference`, the physical reference's too
     (`fresh_reference`, under `REFERENCE`), first in each round, so that a slow spell of the
-    machine weighs on both sides of a round. A `SolverError` naming the contender (or the
-    reference) when one failed."""
+    machine weighs on both sides of a round; with `cli` (the graph's file) and linear-best
+    among the contenders, `linslam solve` on it (`cli_solve`'s summaries, under `CLI_LABEL`),
+    last in each round. A `SolverError` naming the contender (or the reference, or the
+    command line) when one failed."""
     out: dict[str, list[dict[str, Any]]] = {c.label: [] for c in contenders}
     if reference:
         out[REFERENCE] = []
+    if not any(c.label == "linear-best" for c in contenders):
+        cli = None
+    if cli is not None:
+        out[CLI_LABEL] = []
     for _ in range(rounds):
         if reference:
             figures = fresh_reference(graph_name, data)
@@ -267,6 +337,8 @@ def first_calls(graph_name: str, data: Path, contenders: list[Contender], rounds
                 raise SolverError(f"{c.label} on {graph_name}, fresh process: "
                                   f"{figures['error']}")
             out[c.label].append(figures)
+        if cli is not None:
+            out[CLI_LABEL].append(cli_solve(graph_name, cli))
     return out
 
 
@@ -292,6 +364,22 @@ def reference_first_call_metrics(graph: str, reference: list[dict[str, Any]],
                 paired_ratio([float(f["total_s"]) for f in linear_paper],
                              [float(f["total_s"]) for f in reference]), "ratio", "lower")
     return out
+
+
+def cli_metrics(graph: str, cli: list[dict[str, Any]], repeat_s: float) -> dict[str, Metric]:
+    """linear-best from the command line (`cli_solve`'s summaries, one per round):
+    `GRAPH.linear_best.cli_total_s`, the median over the rounds of the JSON's `total_s` (the
+    back-end's setup + solve, as `Estimate.total_s`), and
+    `GRAPH.ratio.linear_best_cli_over_repeat`, that median over `repeat_s`, linear-best's
+    repeat median in this process measured the same way (the median over the repeats of the
+    estimate's setup + solve; `GRAPH.linear_best.total_s` is the wall time of the call).
+    Not a paired ratio: the repeats run in this one process, not in the rounds of the command
+    line's processes, so it is the ratio of the two medians, not the median of per-round
+    ratios."""
+    median = statistics.median(float(s["total_s"]) for s in cli)
+    k = metric_key(graph, "linear-best")
+    return {f"{k}.cli_total_s": Metric(median, "s", "lower"),
+            metric_key(graph, "ratio", CLI_RATIO): Metric(median / repeat_s, "ratio", "lower")}
 
 
 def first_call_metrics(key: str, fresh: list[dict[str, Any]], rss: bool) -> dict[str, Metric]:
@@ -340,7 +428,8 @@ def bench_graph(
     }
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
-    fresh = first_calls(name, data, contenders, fresh_rounds, reference=True)
+    fresh = first_calls(name, data, contenders, fresh_rounds, reference=True,
+                        cli=graph_file(name, data))
     runs, ref, ref_rounds = time_contenders(graph, contenders, repeats,
                                             physical_reference(graph))
     out.update(reference_first_call_metrics(name, fresh[REFERENCE], fresh.get("linear-paper")))
@@ -363,6 +452,11 @@ def bench_graph(
         if graph.truth is not None:
             out[f"{k}.ate_truth_m"] = Metric(trajectory_error(est.poses, graph.truth).ate_rmse,
                                              "m", "lower")
+    if CLI_LABEL in fresh:
+        # like with like: the back-end's own setup + solve of each repeat, as the JSON's total_s
+        r = runs["linear-best"]
+        repeat_s = statistics.median(a + b for a, b in zip(r["setup"], r["solve"], strict=True))
+        out.update(cli_metrics(name, fresh[CLI_LABEL], repeat_s))
     out.update(ratio_metrics(name, "ratio",
                              {c.label: [float(f["total_s"]) for f in fresh[c.label]]
                               for c in contenders}))
@@ -413,6 +507,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                           "graph of another structure (intel-like for manhattan-like graphs, "
                           "manhattan-like for intel-like)",
             "contenders": [dataclasses.asdict(c) for c in contenders],
+            "linear_best_cli": "linslam solve FILE --method linear-best --json (its total_s), "
+                               "once per round on the graphs that are files",
             "linear_best_config": to_dict(get_method("linear-best").config()),
             "cholmod_mode": "simplicial", "graphs": list(args.graphs),
         })

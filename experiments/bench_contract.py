@@ -11,11 +11,15 @@ f_ratio`), `GRAPH.reference.FIGURE` for the physical reference
 calls (`city10000.ratio.gtsam_lm_over_linear_best`; `city10000.ratio.
 linear_paper_over_reference`, linear-paper's first call over the reference's, the headline
 against the reference) or `GRAPH.ratio_repeat.NAME` for the ratios of the repeat medians of
-contenders (and the reference) run in the same process. `unit` is "s", "MB", "m", "ratio" or
-"count"; `better` is "lower", "higher" or "none".
+contenders (and the reference) run in the same process. On the graphs that are files,
+`city10000.linear_best.cli_total_s` is linear-best's `linslam solve --json` `total_s` (new
+processes, a median), and `city10000.ratio.linear_best_cli_over_repeat` (`CLI_RATIO`) that over
+its repeat median in one process, a ratio of the two medians. `unit` is "s", "MB", "m", "ratio"
+or "count"; `better` is "lower", "higher" or "none".
 
 `compare(current, baseline, tolerance)` lists the gated figures (`gated`: unit "ratio", the
-first-call ratios and f/f*, both machine-independent; not the `ratio_repeat` ones, which
+first-call ratios, the command line's over the repeat median, and f/f*, machine-independent
+figures; not the `ratio_repeat` ones, which
 measure caches a user solving a graph once never has) that are worse than the baseline's by
 more than `tolerance` (relative, in the figure's `better` direction); a key missing from either
 side (a figure newer than the baseline) is not compared. Times in seconds are not
@@ -87,6 +91,10 @@ def load_metrics(path: str | Path) -> dict[str, Metric]:
             raise ValueError(f"{path}: metric {k!r} is malformed ({err})") from None
     return out
 
+
+CLI_RATIO = "linear_best_cli_over_repeat"
+"""The name of `GRAPH.ratio.CLI_RATIO`: linear-best's `linslam solve` total over its repeat
+median in one process (gated as the other `GRAPH.ratio.*`, though no paired ratio)."""
 
 REPEAT_RATIOS = "ratio_repeat"
 """The key part of the repeat-median ratios (reported, not gated)."""

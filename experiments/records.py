@@ -5,7 +5,8 @@ experiments/evidence/README.md between `BEGIN`/`END` markers.
 experiments/evidence/choose_linear_best.json (the grid that chose linear-best: the best
 combinations by f/f* on the generated graphs, with f/f* on the real files),
 experiments/bench_baseline.json (`python -m experiments.bench`: time, f/f*, ATE and memory per
-graph and contender, and the paired speed ratios) and experiments/evidence/bench_scale.json
+graph and contender, the paired speed ratios, and linear-best's `linslam solve` time against
+its repeat median where the result has it) and experiments/evidence/bench_scale.json
 (time and peak RSS against poses, with the log-log slopes). Measured figures live here, not in
 docstrings: code changes only when code changes. `update_readme(choose=FOLDER)` summarises the
 grid from a `linslam run experiments/configs/choose-linear-best.toml` results folder instead.
@@ -19,6 +20,8 @@ import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
+
+from experiments.bench_contract import CLI_RATIO
 
 EVIDENCE = Path(__file__).resolve().parent / "evidence"
 README = EVIDENCE / "README.md"
@@ -115,12 +118,14 @@ call in a fresh process after a warm-up on another graph; total_s the repeat med
 
 
 def bench_section(result: dict[str, Any], source: str) -> str:
-    """Per graph and contender: time, f/f*, ATE, memory; then the paired ratios."""
+    """Per graph and contender: time, f/f*, ATE, memory; then the paired ratios; then, where
+    the result has it, linear-best's `linslam solve` time against its repeat median."""
     metrics = {k: m["value"] for k, m in result["metrics"].items()}
     graphs = list(dict.fromkeys(k.split(".", 1)[0] for k in metrics))
     rows: list[Sequence[Cell]] = []
     ratios: list[Sequence[Cell]] = []
     repeat_ratios: list[Sequence[Cell]] = []
+    cli: list[Sequence[Cell]] = []
     for g in graphs:
         contenders = dict.fromkeys(k.split(".")[1] for k in metrics
                                    if k.startswith(g + ".") and k.endswith(".total_s")
@@ -130,7 +135,11 @@ def bench_section(result: dict[str, Any], source: str) -> str:
             figures[3] = ratio(figures[3])
             rows.append((g, c, *figures))
         ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
-                   if k.startswith(g + ".ratio.")]
+                   if k.startswith(g + ".ratio.") and k != f"{g}.ratio.{CLI_RATIO}"]
+        cli_s = metrics.get(f"{g}.linear_best.cli_total_s")
+        if cli_s is not None:
+            cli.append((g, cli_s, metrics.get(f"{g}.linear_best.total_s"),
+                        metrics.get(f"{g}.ratio.{CLI_RATIO}")))
         repeat_ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
                           if k.startswith(g + ".ratio_repeat.")]
     text = (f"### The benchmark ({source})\n\n"
@@ -141,6 +150,11 @@ def bench_section(result: dict[str, Any], source: str) -> str:
     if repeat_ratios:
         text += ("\n\nPaired ratios of the repeats (the median of per-round ratios, same "
                  "process, caches warm):\n\n" + table(["graph", "ratio", "value"], repeat_ratios))
+    if cli:
+        text += ("\n\nlinear-best as a user runs it, `linslam solve FILE --method linear-best "
+                 "--json` (its `total_s`, the median over a new process per round), over its "
+                 "repeat median in one process (a ratio of the two medians, not paired):\n\n"
+                 + table(["graph", "linslam solve s", "repeat median s", "ratio"], cli))
     return text
 
 

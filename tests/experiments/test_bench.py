@@ -312,3 +312,168 @@ def test_compare_gates_the_first_call_reference_ratio_and_skips_it_when_the_base
     old = write(tmp_path / "old.json", BASE)
     assert bench.main(["--compare", str(old), "--current", str(worse)]) == 0
     assert compare(load_metrics(worse), load_metrics(old)) == []
+
+
+# -- linear-best from the command line ----------------------------------------------------
+
+def fake_cli(monkeypatch, totals: list[float], order: list[str] | None = None) -> list[object]:
+    """`cli_solve` answering `linslam solve --json` summaries with the given `total_s` in turn
+    (appending "cli" to `order`); the paths it was called with."""
+    answers = iter(totals)
+    paths: list[object] = []
+
+    def fake(graph_name, path, timeout=bench.CLI_TIMEOUT_S):
+        paths.append(path)
+        if order is not None:
+            order.append("cli")
+        return {"method": "linear-best", "total_s": next(answers)}
+
+    monkeypatch.setattr(bench, "cli_solve", fake)
+    return paths
+
+
+# per round linear-best's `linslam solve` total 0.375, 0.25, 0.3125: the median 0.3125, over a
+# repeat median of 0.25 in this process, is 1.25 (the ratio of the medians, no pairing)
+CLI_ROUNDS = [0.375, 0.25, 0.3125]
+
+
+def test_the_cli_runs_once_per_round_in_the_contenders_round_robin(monkeypatch, tmp_path):
+    order = fake_fresh_processes(monkeypatch, REFERENCE_ROUNDS,
+                                 {"linear-best": [1.0, 2.0, 3.0], "gtsam-lm": [9.0, 9.0, 9.0]})
+    paths = fake_cli(monkeypatch, CLI_ROUNDS, order)
+    contenders = [bench.Contender(n, n, {}) for n in ("linear-best", "gtsam-lm")]
+    file = tmp_path / "intel.g2o"
+    fresh = bench.first_calls("intel", tmp_path, contenders, 3, reference=True, cli=file)
+    assert order == ["reference", "linear-best", "gtsam-lm", "cli"] * 3
+    assert paths == [file] * 3
+    assert [s["total_s"] for s in fresh[bench.CLI_LABEL]] == CLI_ROUNDS
+    # without linear-best among the contenders (a variant of it is not it), or without a file,
+    # no command line runs
+    order.clear()
+    fake_fresh_processes(monkeypatch, [], {"linear-best": [1.0, 1.0], "gtsam-lm": [9.0]})
+    fake_cli(monkeypatch, [], order)
+    variant = [bench.Contender("linear-best@metis", "linear-best", {"ordering": "metis"})]
+    assert bench.CLI_LABEL not in bench.first_calls("intel", tmp_path, variant, 1, cli=file)
+    assert bench.CLI_LABEL not in bench.first_calls("intel", tmp_path, contenders, 1)
+    assert "cli" not in order
+
+
+def test_the_cli_keys_are_its_median_and_the_ratio_of_the_medians():
+    out = bench.cli_metrics("city10000", [{"total_s": t} for t in CLI_ROUNDS], repeat_s=0.25)
+    assert out == {
+        "city10000.linear_best.cli_total_s": Metric(0.3125, "s", "lower"),
+        "city10000.ratio.linear_best_cli_over_repeat": Metric(1.25, "ratio", "lower"),
+    }
+
+
+def test_only_graphs_that_are_files_have_a_file_for_the_cli(tmp_path):
+    from pathlib import Path
+
+    from linslam.errors import InputError
+
+    (tmp_path / "city10000.g2o").write_text("")
+    assert bench.graph_file("city10000", tmp_path) == tmp_path / "city10000.g2o"
+    assert bench.graph_file("mine.g2o", tmp_path) == tmp_path / "mine.g2o"
+    assert bench.graph_file("maps/mine.g2o", tmp_path) == Path("maps/mine.g2o")
+    assert bench.graph_file("manhattan-500", tmp_path) is None
+    assert bench.graph_file("intel-2000", tmp_path) is None
+    with pytest.raises(InputError, match="'intel' not found"):  # as load_graph would
+        bench.graph_file("intel", tmp_path)
+
+
+def test_bench_graph_emits_the_cli_keys_on_a_file_and_not_on_a_generated_graph(monkeypatch,
+                                                                               tmp_path):
+    """`bench_graph` with its fresh processes and command line replaced by known figures (the
+    in-process repeats run for real, on a tiny graph saved as the data set `intel`)."""
+    from experiments.measure import load_graph
+    from linslam.io import write_g2o
+
+    graph = load_graph("manhattan-30")
+    write_g2o(tmp_path / "intel.g2o", graph, graph.truth)
+    contenders = [bench.Contender("linear-best", "linear-best", {})]
+    fake_fresh_processes(monkeypatch, REFERENCE_ROUNDS, {"linear-best": PAPER_ROUNDS})
+    paths = fake_cli(monkeypatch, CLI_ROUNDS)
+    out, _ = bench.bench_graph("intel", tmp_path, contenders, repeats=1, rss=False,
+                               fresh_rounds=3)
+    assert paths == [tmp_path / "intel.g2o"] * 3
+    assert out["intel.linear_best.cli_total_s"] == Metric(0.3125, "s", "lower")
+    # one repeat: its setup + solve (the estimate's total_s, as the command line's JSON)
+    repeat = out["intel.linear_best.setup_s"].value + out["intel.linear_best.solve_s"].value
+    assert 0 < repeat <= out["intel.linear_best.total_s"].value  # within the call's wall time
+    assert out["intel.ratio.linear_best_cli_over_repeat"] == Metric(0.3125 / repeat, "ratio",
+                                                                    "lower")
+    # a generated graph has no file: no command line, no key
+    fake_fresh_processes(monkeypatch, REFERENCE_ROUNDS, {"linear-best": PAPER_ROUNDS})
+    paths = fake_cli(monkeypatch, CLI_ROUNDS)
+    out, _ = bench.bench_graph("manhattan-30", tmp_path, contenders, repeats=1, rss=False,
+                               fresh_rounds=3)
+    assert paths == []
+    assert [k for k in out if "cli" in k] == []
+    assert out["manhattan_30.linear_best.first_s"] == Metric(3.0, "s", "lower")
+
+
+def completed(code: int, stdout: str = "", stderr: str = ""):
+    import subprocess
+
+    return lambda argv, **kw: subprocess.CompletedProcess(argv, code, stdout, stderr)
+
+
+def test_a_failing_cli_is_a_solver_error_naming_the_graph_and_stderrs_first_line(monkeypatch,
+                                                                                 tmp_path):
+    import subprocess
+
+    monkeypatch.setattr(bench.subprocess, "run", completed(
+        1, stderr="linslam: warning: 2 exact duplicate edge(s)\nlinslam: error: failed\n"))
+    with pytest.raises(SolverError) as err:
+        bench.cli_solve("city10000", tmp_path / "city10000.g2o")
+    assert str(err.value) == (f"linear-best on city10000, `linslam solve "
+                              f"{tmp_path / 'city10000.g2o'}`: exit 1: "
+                              "linslam: warning: 2 exact duplicate edge(s)")
+    # exit 0 but no JSON object with a number for total_s
+    for stdout in ("not json", "[1, 2]", '{"method": "linear-best"}', '{"total_s": null}'):
+        monkeypatch.setattr(bench.subprocess, "run", completed(0, stdout, "a warning\n"))
+        with pytest.raises(SolverError, match=r"^linear-best on intel, .*unparsable output "
+                                              r".*; stderr: a warning$"):
+            bench.cli_solve("intel", tmp_path / "intel.g2o")
+
+    def too_slow(argv, **kw):
+        raise subprocess.TimeoutExpired(argv, kw["timeout"])
+
+    monkeypatch.setattr(bench.subprocess, "run", too_slow)
+    with pytest.raises(SolverError, match="linear-best on intel, .*no answer after 5 s"):
+        bench.cli_solve("intel", tmp_path / "intel.g2o", timeout=5)
+    # in the rounds, the failure stops the bench with the same one line
+    fake_fresh_processes(monkeypatch, [], {"linear-best": [1.0]})
+    monkeypatch.setattr(bench.subprocess, "run", completed(2, stderr="linslam: error: no\n"))
+    contenders = [bench.Contender("linear-best", "linear-best", {})]
+    with pytest.raises(SolverError, match=r"linear-best on intel, .*exit 2: linslam: error: no$"):
+        bench.first_calls("intel", tmp_path, contenders, 1, cli=tmp_path / "intel.g2o")
+
+
+def test_the_cli_runs_the_real_command_line_on_a_tiny_file(tmp_path):
+    from experiments.measure import load_graph
+    from linslam.io import write_g2o
+
+    graph = load_graph("manhattan-30")
+    path = tmp_path / "tiny.g2o"
+    write_g2o(path, graph, graph.truth)
+    summary = bench.cli_solve("tiny", path)
+    assert summary["method"] == "linear-best"
+    assert summary["status"] == "ok"
+    assert (summary["poses"], summary["edges"]) == (30, graph.n_edges)
+    assert summary["total_s"] > 0
+    assert summary["total_s"] == pytest.approx(summary["setup_s"] + summary["solve_s"])
+
+
+def test_compare_gates_the_cli_ratio_and_skips_it_when_the_baseline_lacks_it(tmp_path, capsys):
+    key = "city10000.ratio.linear_best_cli_over_repeat"
+    assert key == metric_key("city10000", "ratio", bench_contract.CLI_RATIO)
+    assert bench_contract.gated(key)
+    baseline = write(tmp_path / "base.json", dict(BASE, **{key: (1.25, "ratio", "lower")}))
+    worse = write(tmp_path / "worse.json", dict(BASE, **{key: (1.625, "ratio", "lower")}))
+    assert bench.main(["--compare", str(baseline), "--current", str(worse)]) == 1
+    assert f"REGRESSION {key}: 1.25 -> 1.625 (+30.0 % worse)" in capsys.readouterr().err
+    # a baseline taken before the key existed (as the committed one): not compared
+    old = write(tmp_path / "old.json", BASE)
+    assert bench.main(["--compare", str(old), "--current", str(worse)]) == 0
+    assert compare(load_metrics(worse), load_metrics(old)) == []

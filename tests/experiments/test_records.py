@@ -76,3 +76,22 @@ def test_the_reference_ratios_are_listed_with_the_first_calls_and_with_the_repea
     assert "| intel | linear_paper_over_reference | 1.125 |" in repeat
     assert "1.125" not in first and "1.375" not in repeat
     assert "| intel | reference |" not in text  # the reference is no contender row
+
+
+def test_the_cli_figure_has_its_own_table_not_the_paired_ratios(tmp_path):
+    paths = small_inputs(tmp_path)
+    without = records.render(**paths)
+    assert "linslam solve" not in without  # a result without the figure: no table
+    bench = json.loads(paths["bench"].read_text())
+    bench["metrics"].update({
+        "intel.linear_best.cli_total_s": {"value": 0.016, "unit": "s", "better": "lower"},
+        "intel.ratio.linear_best_cli_over_repeat": {"value": 1.296, "unit": "ratio",
+                                                    "better": "lower"}})
+    paths["bench"].write_text(json.dumps(bench))
+    text = records.render(**paths)
+    head, cli = text.split("### Scaling")[0].split("linear-best as a user runs it")
+    assert "| graph | linslam solve s | repeat median s | ratio |" in cli
+    assert "| intel | 0.016 | 0.01235 | 1.296 |" in cli
+    assert "linear_best_cli_over_repeat" not in head and "1.296" not in head
+    assert "| intel | gtsam_lm_over_linear_best | 5.25 |" in head
+    assert "| intel | linear_best | - | 0.01235 | - | 1.00001 |" in head  # no new column

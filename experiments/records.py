@@ -137,9 +137,10 @@ def bench_section(result: dict[str, Any], source: str) -> str:
         ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
                    if k.startswith(g + ".ratio.") and k != f"{g}.ratio.{CLI_RATIO}"]
         cli_s = metrics.get(f"{g}.linear_best.cli_total_s")
-        if cli_s is not None:
-            cli.append((g, cli_s, metrics.get(f"{g}.linear_best.total_s"),
-                        metrics.get(f"{g}.ratio.{CLI_RATIO}")))
+        cli_ratio = metrics.get(f"{g}.ratio.{CLI_RATIO}")
+        if cli_s is not None and cli_ratio:
+            # the ratio's denominator: the repeats' setup + solve median, like the JSON's total_s
+            cli.append((g, cli_s, cli_s / cli_ratio, cli_ratio))
         repeat_ratios += [(g, k.split(".", 2)[2], v) for k, v in metrics.items()
                           if k.startswith(g + ".ratio_repeat.")]
     text = (f"### The benchmark ({source})\n\n"
@@ -153,8 +154,9 @@ def bench_section(result: dict[str, Any], source: str) -> str:
     if cli:
         text += ("\n\nlinear-best as a user runs it, `linslam solve FILE --method linear-best "
                  "--json` (its `total_s`, the median over a new process per round), over its "
-                 "repeat median in one process (a ratio of the two medians, not paired):\n\n"
-                 + table(["graph", "linslam solve s", "repeat median s", "ratio"], cli))
+                 "repeat median in one process, setup + solve as the JSON's `total_s` (a ratio "
+                 "of the two medians, not paired):\n\n"
+                 + table(["graph", "linslam solve s", "repeat setup + solve s", "ratio"], cli))
     return text
 
 

@@ -90,7 +90,8 @@ def test_the_cli_figure_has_its_own_table_not_the_paired_ratios(tmp_path):
     paths["bench"].write_text(json.dumps(bench))
     text = records.render(**paths)
     head, cli = text.split("### Scaling")[0].split("linear-best as a user runs it")
-    assert "| graph | linslam solve s | repeat median s | ratio |" in cli
+    assert "| graph | linslam solve s | repeat setup + solve s | ratio |" in cli
+    # the denominator the ratio used (the repeats' setup + solve): 0.016 / 1.296
     assert "| intel | 0.016 | 0.01235 | 1.296 |" in cli
     assert "linear_best_cli_over_repeat" not in head and "1.296" not in head
     assert "| intel | gtsam_lm_over_linear_best | 5.25 |" in head

@@ -86,7 +86,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from datasets import registry
 from datasets.registry import data_dir
 from experiments.bench_contract import (
     CLI_RATIO,
@@ -102,9 +101,9 @@ from experiments.measure import (
     WARMUP_POSES,
     SolveRequest,
     fresh_solve,
+    graph_path,
     load_graph,
     release_free_memory,
-    resolve_file,
     run_fresh,
     timed,
     warmup_graph,
@@ -266,19 +265,6 @@ CLI_TIMEOUT_S = 600.0
 """Seconds a `linslam solve` run may take before `cli_solve` gives up on it."""
 
 
-def graph_file(name: str, data: Path) -> Path | None:
-    """The file `load_graph(name, data)` reads: a registered data set's in `data`
-    (`datasets.registry.path`, an `InputError` when it is missing), a bare `NAME.g2o` in `data`,
-    any other path as given (`resolve_file`); None for a generated `KIND-N` graph."""
-    if name in registry.DATASETS:
-        return registry.path(name, data)
-    if "/" in name or os.sep in name:
-        return resolve_file(name)
-    if Path(name).suffix in (".g2o", ".graph"):
-        return data / name
-    return None
-
-
 def first_line(text: str) -> str:
     """The first non-blank line of `text`, stripped ("(no output)" when there is none)."""
     return next((line.strip() for line in text.splitlines() if line.strip()), "(no output)")
@@ -429,7 +415,7 @@ def bench_graph(
     opt_poses, f_star, source = reference_optimum(graph)
     out[f"{g}.f_star"] = Metric(f_star, "count", "none")
     fresh = first_calls(name, data, contenders, fresh_rounds, reference=True,
-                        cli=graph_file(name, data))
+                        cli=graph_path(name, data))
     runs, ref, ref_rounds = time_contenders(graph, contenders, repeats,
                                             physical_reference(graph))
     out.update(reference_first_call_metrics(name, fresh[REFERENCE], fresh.get("linear-paper")))

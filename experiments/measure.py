@@ -87,29 +87,39 @@ def generated_graph(kind: str, seed: int = 0, **options: object) -> PoseGraph:
     return generate(config_from_cli(kind=kind, seed=seed, **options))
 
 
-def load_graph(name: str | Path, data: str | Path | None = None) -> PoseGraph:
-    """A registered data set's graph (read from `data`, default the data directory), a
-    generated `KIND-N` graph (seed 0) or a graph file; an `InputError` for anything else."""
+def graph_path(name: str | Path, data: str | Path | None = None) -> Path | None:
+    """The file `load_graph(name, data)` reads: a registered data set's in `data` (an
+    `InputError` when it is missing), a bare `NAME.g2o` in `data` (or the data directory), any
+    other path as given (`resolve_file`); None for a generated `KIND-N` graph or a name that
+    is no file."""
     from datasets import registry
 
     if isinstance(name, Path):
-        return read_graph_file(name)
+        return name
     if name in registry.DATASETS:
-        from linslam.io import read_graph
-
-        return read_graph(registry.path(name, data))
-    match = _GENERATED.match(name)
-    if match:
-        from datasets.generate import KINDS
-
-        if match["kind"] in KINDS:
-            return generated_graph(match["kind"], n=int(match["n"]))
+        return registry.path(name, data)
+    if _GENERATED.match(name):
+        return None
     if "/" in name or os.sep in name or Path(name).suffix in (".g2o", ".graph"):
         if data is not None and "/" not in name and os.sep not in name:
-            return read_graph_file(Path(data) / name)
-        return read_graph_file(resolve_file(name))
+            return Path(data) / name
+        return resolve_file(name)
+    return None
+
+
+def load_graph(name: str | Path, data: str | Path | None = None) -> PoseGraph:
+    """A registered data set's graph (read from `data`, default the data directory), a
+    generated `KIND-N` graph (seed 0) or a graph file (`graph_path`); an `InputError` for
+    anything else."""
+    from datasets import registry
     from datasets.generate import KINDS
 
+    path = graph_path(name, data)
+    if path is not None:
+        return read_graph_file(path)
+    match = _GENERATED.match(str(name))
+    if match and match["kind"] in KINDS:
+        return generated_graph(match["kind"], n=int(match["n"]))
     raise InputError(f"unknown graph {name!r}: expected a data set ({', '.join(registry.DATASETS)}"
                      f"), a generated KIND-N ({', '.join(KINDS)}) or a graph file")
 

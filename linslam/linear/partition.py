@@ -53,14 +53,6 @@ class HopCells:
         return len(self.seeds)
 
 
-def adjacency(i: IntArray, j: IntArray, n: int) -> sp.csr_matrix:
-    """The symmetric 0/1 node adjacency (n, n) of the edges (i, j)."""
-    ones = np.ones(2 * len(i))
-    A = sp.csr_matrix((ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
-    A.data[:] = 1.0
-    return A
-
-
 def hops_from(A: sp.csr_matrix, root: int) -> FloatArray:
     """Hops from `root` to every node of the connected graph with adjacency `A`: the depths of
     its breadth-first tree, by pointer jumping (each round adds the depth of the ancestor

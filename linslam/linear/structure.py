@@ -308,18 +308,17 @@ class BlockPattern:
         sums = np.empty((length - 1, k * k), dtype=np.complex128 if is_complex else np.float64)
         for c in range(k * k):
             w = np.take(upper, source[c], axis=1)  # (m, 4), edge-major like `slots`
-            real = np.bincount(slots, w.real.ravel(), length)[:-1]
+            # each part written in place (`.real` of a real array is the array itself)
+            sums.real[:, c] = np.bincount(slots, w.real.ravel(), length)[:-1]
             if is_complex:
-                imag = w.imag * sign[c]
-                sums[:, c] = real + 1j * np.bincount(slots, imag.ravel(), length)[:-1]
-            else:
-                sums[:, c] = real
+                sums.imag[:, c] = np.bincount(slots, (w.imag * sign[c]).ravel(), length)[:-1]
         return np.take(sums.reshape(-1), self.position)
 
     @property
     def assembled_by_operator(self) -> bool:
-        """True when matrices after the first are assembled by the cached sparse operators (at
-        most `OPERATOR_MAX` block entries, m 4 k^2), else summed at the node level."""
+        """True when matrices after the first `OPERATOR_AFTER` of a kind are assembled by the
+        cached sparse operators (at most `OPERATOR_MAX` block entries, m 4 k^2), else every
+        one is summed at the node level."""
         return len(self.nodes.q) * 4 * self.k * self.k <= OPERATOR_MAX
 
     @cached_property

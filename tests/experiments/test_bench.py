@@ -372,13 +372,13 @@ def test_only_graphs_that_are_files_have_a_file_for_the_cli(tmp_path):
     from linslam.errors import InputError
 
     (tmp_path / "city10000.g2o").write_text("")
-    assert bench.graph_file("city10000", tmp_path) == tmp_path / "city10000.g2o"
-    assert bench.graph_file("mine.g2o", tmp_path) == tmp_path / "mine.g2o"
-    assert bench.graph_file("maps/mine.g2o", tmp_path) == Path("maps/mine.g2o")
-    assert bench.graph_file("manhattan-500", tmp_path) is None
-    assert bench.graph_file("intel-2000", tmp_path) is None
+    assert bench.graph_path("city10000", tmp_path) == tmp_path / "city10000.g2o"
+    assert bench.graph_path("mine.g2o", tmp_path) == tmp_path / "mine.g2o"
+    assert bench.graph_path("maps/mine.g2o", tmp_path) == Path("maps/mine.g2o")
+    assert bench.graph_path("manhattan-500", tmp_path) is None
+    assert bench.graph_path("intel-2000", tmp_path) is None
     with pytest.raises(InputError, match="'intel' not found"):  # as load_graph would
-        bench.graph_file("intel", tmp_path)
+        bench.graph_path("intel", tmp_path)
 
 
 def test_bench_graph_emits_the_cli_keys_on_a_file_and_not_on_a_generated_graph(monkeypatch,

@@ -7,11 +7,12 @@ z <- z Exp(delta) with delta ~ N(0, I^-1) (the noise model of g2o and GTSAM).
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from linslam import se2
 from linslam.graph import PoseGraph
-from linslam.types import FloatArray
+from linslam.types import FloatArray, IntArray
 
 
 def graph_from_truth(
@@ -150,3 +151,12 @@ def coincident_graph(L: float, rng: np.random.Generator, **kw) -> PoseGraph:
         i += [base, (base + 1) % n]
         j += [new, new]
     return graph_from_truth(truth, np.array(i), np.array(j), name="coincident", **kw)
+
+
+def adjacency(i: IntArray, j: IntArray, n: int) -> sp.csr_matrix:
+    """The symmetric 0/1 node adjacency (n, n) of the edges (i, j), without the diagonal: the
+    plain reference the partition's hop counts are checked against."""
+    ones = np.ones(2 * len(i))
+    A = sp.csr_matrix((ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
+    A.data[:] = 1.0
+    return A

@@ -18,7 +18,6 @@ from linslam.linear.config import best_preset
 from linslam.linear.equations import node_positions
 from linslam.linear.headings import heading_solve, heading_weights, rotation_cost
 from linslam.linear.partition import (
-    adjacency,
     anchored_synchronisation,
     hop_cells,
     hops_from,
@@ -26,7 +25,7 @@ from linslam.linear.partition import (
     local_anchor_headings,
 )
 from linslam.linear.rotations import rotations_svd
-from tests.linslam.linear.builders import graph_from_truth, random_walk
+from tests.linslam.linear.builders import adjacency, graph_from_truth, random_walk
 
 
 def manhattan(n: int, sigma_r: float, seed: int = 0):

@@ -38,15 +38,27 @@ TRIM_THRESHOLD = 1024 * 1024 * 1024
 #: the environment variable that selects the policy ("keep", the default, or "system")
 ENVIRONMENT = "LINSLAM_ALLOCATOR"
 
+#: the values `ENVIRONMENT` may take
+CHOICES = ("keep", "system")
+
 Policy = Literal["keep", "system", "unavailable"]
 
 _state: list[Policy] = ["system"]
 
+#: an `ENVIRONMENT` value that is none of `CHOICES` (the system policy is then left in force,
+#: and `check_environment` refuses it)
+_invalid: list[str] = []
+
 
 def keep_freed_memory() -> Policy:
     """Apply the policy `LINSLAM_ALLOCATOR` names: "keep" (the thresholds above) or "system"
-    (nothing changed); "unavailable" when the C library has no `mallopt` (not glibc)."""
-    if os.environ.get(ENVIRONMENT, "keep").strip().lower() == "system":
+    (nothing changed); "unavailable" when the C library has no `mallopt` (not glibc). Any other
+    value changes nothing here (an import does not fail) and is refused by
+    `check_environment`."""
+    value = os.environ.get(ENVIRONMENT, "keep").strip().lower() or "keep"
+    if value not in CHOICES:
+        _invalid[:] = [os.environ[ENVIRONMENT]]
+    if value != "keep":
         _state[0] = "system"
         return _state[0]
     try:
@@ -69,3 +81,12 @@ def allocator_policy() -> dict[str, object]:
     if policy == "keep":
         out.update(mmap_threshold=MMAP_THRESHOLD, trim_threshold=TRIM_THRESHOLD)
     return out
+
+
+def check_environment() -> None:
+    """An `InputError` naming the value when `LINSLAM_ALLOCATOR` was none of `CHOICES` (the
+    command line calls it first, so a typo is one line and exit 2, not a silent default)."""
+    if _invalid:
+        from linslam.errors import InputError
+
+        raise InputError(f"{ENVIRONMENT}={_invalid[0]!r}: expected one of {', '.join(CHOICES)}")

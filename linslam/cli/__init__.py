@@ -19,6 +19,7 @@ import traceback
 import warnings
 from collections.abc import Sequence
 
+from linslam.allocator import check_environment
 from linslam.errors import InputError, SolverError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
@@ -69,6 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     try:
+        check_environment()
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)

@@ -60,3 +60,19 @@ def test_the_policy_is_applied_at_import():
     assert state["policy"] == expected
     if expected == "keep":
         assert state["mmap_threshold"] == 32 * 1024 * 1024
+
+
+def test_an_unknown_policy_is_one_line_and_exit_2_from_the_command_line():
+    env = dict(os.environ, LINSLAM_ALLOCATOR="kepe")
+    out = subprocess.run([sys.executable, "-c",
+                          "import sys; from linslam.cli import main; sys.exit(main())",
+                          "solve", "--method", "list"],
+                         env=env, capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip() == "linslam: error: LINSLAM_ALLOCATOR='kepe': expected one of " \
+                                 "keep, system"
+    # the import itself does not fail, and leaves the C library's policy in force
+    probe = subprocess.run([sys.executable, "-c", "import linslam.allocator as a; "
+                            "print(a.allocator_policy()['policy'])"],
+                           env=env, capture_output=True, text=True, check=True)
+    assert probe.stdout.strip() == "system"

@@ -110,7 +110,7 @@ from experiments.measure import (
 )
 from linslam.config import to_dict
 from linslam.cost import graph_cost
-from linslam.errors import SolverError
+from linslam.errors import InputError, SolverError
 from linslam.graph import PoseGraph
 from linslam.io.atomic import atomic_write
 from linslam.linear.backend import anchor_index
@@ -508,7 +508,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return {"meta": meta, "metrics": {k: m.as_json() for k, m in metrics.items()}}
 
 
-def main(argv: list[str] | None = None) -> int:
+def read_metrics(path: str) -> dict[str, Metric]:
+    """`load_metrics(path)`, a file that is no benchmark result being bad input."""
+    try:
+        return load_metrics(path)
+    except ValueError as err:
+        raise InputError(str(err)) from None
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--data", default=str(data_dir()), help="data directory (LINSLAM_DATA)")
@@ -530,7 +538,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 5:
         print("bench: --repeats below 5 gives unstable medians", file=sys.stderr)
     if args.current:
-        current = load_metrics(args.current)
+        current = read_metrics(args.current)
     else:
         result = run(args)
         for k, m in result["metrics"].items():
@@ -541,13 +549,31 @@ def main(argv: list[str] | None = None) -> int:
         current = {k: Metric(m["value"], m["unit"], m["better"])
                    for k, m in result["metrics"].items()}
     if args.compare:
-        regressions = compare(current, load_metrics(args.compare), args.tolerance)
+        regressions = compare(current, read_metrics(args.compare), args.tolerance)
         for r in regressions:
             print(f"REGRESSION {r}", file=sys.stderr)
         if regressions:
             return 1
         print(f"no ratio regressed by more than {100 * args.tolerance:g} %", file=sys.stderr)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line: `_main`, with bad input (an unknown graph, a missing data set, a
+    baseline or result file that cannot be read) one line and exit 2, and a contender's
+    numerical failure one line and exit 1; the result file is written only once every graph
+    has run."""
+    try:
+        return _main(argv)
+    except InputError as err:
+        print(f"bench: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a baseline or result file that cannot be read
+        print(f"bench: {err.filename}: {err.strerror}", file=sys.stderr)
+        return 2
+    except SolverError as err:
+        print(f"bench: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

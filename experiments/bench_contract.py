@@ -78,9 +78,13 @@ class Regression:
 
 
 def load_metrics(path: str | Path) -> dict[str, Metric]:
-    """The metrics of a benchmark JSON file; ValueError naming the file when it has none."""
+    """The metrics of a benchmark JSON file; ValueError naming the file when it is not JSON
+    or has none (OSError when it cannot be read)."""
     with open(path, encoding="utf-8") as fh:
-        data = json.load(fh)
+        try:
+            data = json.load(fh)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: not JSON (line {err.lineno}: {err.msg})") from None
     if not isinstance(data, dict) or not isinstance(data.get("metrics"), dict):
         raise ValueError(f"{path}: not a benchmark result (no 'metrics' object)")
     out = {}

@@ -477,3 +477,17 @@ def test_compare_gates_the_cli_ratio_and_skips_it_when_the_baseline_lacks_it(tmp
     old = write(tmp_path / "old.json", BASE)
     assert bench.main(["--compare", str(old), "--current", str(worse)]) == 0
     assert compare(load_metrics(worse), load_metrics(old)) == []
+
+
+def test_bad_input_to_the_bench_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("LINSLAM_DATA", str(tmp_path))
+    assert bench.main(["--graphs", "nosuch", "--fresh-rounds", "1"]) == 2
+    assert capsys.readouterr().err.strip().startswith("bench: unknown graph 'nosuch'")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    assert bench.main(["--compare", str(bad), "--current", str(bad)]) == 2
+    assert capsys.readouterr().err.strip() == f"bench: {bad}: not JSON (line 1: Expecting " \
+                                              "property name enclosed in double quotes)"
+    missing = tmp_path / "none.json"
+    assert bench.main(["--current", str(missing), "--compare", str(missing)]) == 2
+    assert capsys.readouterr().err.strip() == f"bench: {missing}: No such file or directory"

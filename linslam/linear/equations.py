@@ -153,11 +153,16 @@ def build_edge_equations(
             edge_variance, graph.information, axis_length, cx[4], cy[4]
         )
         weight_x, weight_y = 1.0 / var_x, 1.0 / var_y
-        # the normal equations hold weight * |c|^2: that must be finite too
-        normal = [w * np.abs(c) ** 2 for w, cs in ((weight_x, cx), (weight_y, cy)) for c in cs[:3]]
-    bad = ~np.isfinite(np.column_stack([*cx[:3], *cy[:3], *normal])).all(axis=1)
-    if bad.any():
-        raise non_finite_error(graph, int(np.flatnonzero(bad)[0]), axis_length, form, eps_thres)
+        # the coefficients and the normal equations' weight * |c|^2 must be finite (checked
+        # array by array: an (m, 12) stack of them would be the build's largest allocation)
+        finite = np.ones(m, dtype=np.bool_)
+        for w, cs in ((weight_x, cx), (weight_y, cy)):
+            for c in cs[:3]:
+                finite &= np.isfinite(c)
+                finite &= np.isfinite(w * (c.real**2 + c.imag**2))
+    if not finite.all():
+        raise non_finite_error(graph, int(np.flatnonzero(~finite)[0]), axis_length, form,
+                               eps_thres)
 
     cols = np.empty((m, 2, 3), dtype=np.int32)
     cols[:, :, 0] = (2 * graph.i)[:, None]

@@ -72,6 +72,58 @@ def edge_normal_upper(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> Flo
     return np.take(blocks.reshape(len(blocks), -1), upper_flat(Ai.shape[2]), axis=1)
 
 
+#: `pose_normal_upper`: the Jacobians' entries read, as flat (row 3 + column) positions of a
+#: 3 x 3 block: rows 0 and 1 of every column, then row 2 of the heading column (the others are 0)
+_POSE_ROWS = (0, 1, 2, 3, 4, 5, 8)
+#: the information matrix's upper triangle, flat positions of (0,0) (0,1) (0,2) (1,1) (1,2) (2,2)
+_INFO_UPPER = (0, 1, 2, 4, 5, 8)
+
+
+def pose_normal_upper(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
+    """`edge_normal_upper(Ai, Aj, weight)` for SE(2) relative-pose Jacobians (m, 3, 3), whose
+    heading rows are (0, 0, c) (`se2.residual_jacobians_at`: c = -1 for x_i, 1 for x_j), and
+    symmetric weights (m, 3, 3); the entries in row 2, columns 0 and 1 are not read.
+
+    Written out on contiguous per-edge columns: W J column by column (9 products for a
+    position column, 15 for a heading one), then each upper entry as the dot product of two
+    columns, two terms where either column is a position one. A batched (m, 3, 6) matrix
+    product reads strided 3 x 6 matrices one at a time and forms J, W J and the full 6 x 6
+    blocks before the triangle is taken; this forms the triangle alone, in about a third of
+    the time and half the memory."""
+    m = len(Ai)
+    parts = np.empty((20, m))
+    parts[0:7] = np.take(Ai.reshape(m, 9), _POSE_ROWS, axis=1).T
+    parts[7:14] = np.take(Aj.reshape(m, 9), _POSE_ROWS, axis=1).T
+    parts[14:20] = np.take(weight.reshape(m, 9), _INFO_UPPER, axis=1).T
+    w00, w01, w02, w11, w12, w22 = parts[14:20]
+    # column c of J = [Ai Aj] (c < 3: Ai's column c, else Aj's column c - 3): rows 0, 1 and,
+    # for the heading columns 2 and 5, row 2
+    xs = [parts[0], parts[1], parts[2], parts[7], parts[8], parts[9]]
+    ys = [parts[3], parts[4], parts[5], parts[10], parts[11], parts[12]]
+    zs = {2: parts[6], 5: parts[13]}
+    wj = np.empty((3, 6, m))  # W J, by row, then column
+    tmp = np.empty(m)
+    for c in range(6):
+        x, y = xs[c], ys[c]
+        for row, (wx, wy, wz) in enumerate(((w00, w01, w02), (w01, w11, w12), (w02, w12, w22))):
+            out = wj[row, c]
+            np.multiply(wx, x, out=out)
+            out += np.multiply(wy, y, out=tmp)
+            if c in zs:
+                out += np.multiply(wz, zs[c], out=tmp)
+    upper = np.empty((21, m))
+    u = 0
+    for a in range(6):
+        for b in range(a, 6):
+            out = upper[u]
+            np.multiply(xs[a], wj[0, b], out=out)
+            out += np.multiply(ys[a], wj[1, b], out=tmp)
+            if a in zs:
+                out += np.multiply(zs[a], wj[2, b], out=tmp)
+            u += 1
+    return np.ascontiguousarray(upper.T)
+
+
 def difference_normal_upper(A: FloatArray, weight: FloatArray) -> FloatArray:
     """`edge_normal_upper(-A, A, weight)` for 2 x 2 blocks A and symmetric weights: the block
     of the residual A (x_j - x_i) is [[P, -P], [-P, P]] with P = A^T W A, whose three entries
@@ -89,13 +141,24 @@ def edge_gradient(
     i: IntArray, j: IntArray, Ai: FloatArray, Aj: FloatArray, weight: FloatArray,
     residual: FloatArray, n: int,
 ) -> FloatArray:
-    """g = sum_e J_e^T W_e r_e, node-major (n k,)."""
-    k = Ai.shape[2]
-    off = np.arange(k)
-    Wr = np.einsum("mab,mb->ma", weight, residual)
-    index = np.concatenate([(k * i)[:, None] + off, (k * j)[:, None] + off]).ravel()
-    parts = np.concatenate([np.einsum("mba,mb->ma", Ai, Wr), np.einsum("mba,mb->ma", Aj, Wr)])
-    return np.asarray(np.bincount(index, weights=parts.ravel(), minlength=n * k), dtype=np.float64)
+    """g = sum_e J_e^T W_e r_e, node-major (n k,).
+
+    Per unknown component a, the edges' terms Ai[:, :, a] . W r and Aj[:, :, a] . W r on
+    contiguous columns, summed per node by one `np.bincount` over each end (2 k bincounts of m
+    terms; no (2 m k) index array)."""
+    m, d, k = Ai.shape
+    Wr = np.ascontiguousarray(np.einsum("mab,mb->am", weight, residual))  # (d, m)
+    Ai_rows = np.ascontiguousarray(Ai.reshape(m, d * k).T)  # row r k + a: Ai[:, r, a]
+    Aj_rows = np.ascontiguousarray(Aj.reshape(m, d * k).T)
+    g = np.empty((n, k))
+    tmp = np.empty(m)
+    for a in range(k):
+        term_i, term_j = Ai_rows[a] * Wr[0], Aj_rows[a] * Wr[0]
+        for r in range(1, d):
+            term_i += np.multiply(Ai_rows[r * k + a], Wr[r], out=tmp)
+            term_j += np.multiply(Aj_rows[r * k + a], Wr[r], out=tmp)
+        g[:, a] = np.bincount(i, term_i, n) + np.bincount(j, term_j, n)
+    return g.reshape(-1)
 
 
 def assemble_normal(
@@ -143,6 +206,36 @@ class EdgeSystem:
         return np.asarray(self.pattern.expand(x), dtype=np.float64)
 
 
+def edge_pattern(
+    i: IntArray, j: IntArray, n: int, k: int, fixed: int | None, solver: Solver = "auto",
+    ordering: Ordering = "auto",
+) -> BlockPattern:
+    """The graph's cached reduced pattern for k unknowns per node, node `fixed` held (None:
+    nothing), in the fill-reducing node order with CHOLMOD, else in the natural one."""
+    order = ordering if resolve_solver(solver) == "cholmod" else "natural"
+    return block_pattern(i, j, n, k, -1 if fixed is None else fixed, order)
+
+
+def factor_assembled(
+    pattern: BlockPattern,
+    H: sp.csc_matrix,
+    g: FloatArray,
+    solver: Solver = "auto",
+    what: str = "system",
+    extra_normal: tuple[sp.spmatrix, FloatArray] | None = None,
+) -> EdgeSystem:
+    """Factor the normal matrix `H` assembled in `pattern` (`BlockPattern.upper_matrix`) with
+    its gradient `g` (node-major), plus `extra_normal` = (dH, dg), node-major (GPS rows)."""
+    backend = resolve_solver(solver)
+    key: bytes | None = pattern.key
+    if extra_normal is not None:
+        dH, dg = extra_normal
+        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
+    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key,
+                     diagonal=None if key is None else pattern.diagonal(H))
+    return EdgeSystem(pattern, fact, g)
+
+
 def factor_edge_system(
     i: IntArray,
     j: IntArray,
@@ -163,20 +256,10 @@ def factor_edge_system(
     of the graph (cached) and factored. `fixed` None holds nothing; `extra_normal` = (dH, dg),
     node-major (n k), is added (GPS rows); `upper` is `edge_normal_upper(Ai, Aj, weight)` when
     the caller has it."""
-    k = Ai.shape[2]
-    backend = resolve_solver(solver)
-    fixed_node = -1 if fixed is None else fixed
-    order = ordering if backend == "cholmod" else "natural"
-    pattern = block_pattern(i, j, n, k, fixed_node, order)
+    pattern = edge_pattern(i, j, n, Ai.shape[2], fixed, solver, ordering)
     H = pattern.upper_matrix(edge_normal_upper(Ai, Aj, weight) if upper is None else upper)
     g = edge_gradient(i, j, Ai, Aj, weight, residual, n)
-    key: bytes | None = pattern.key
-    if extra_normal is not None:
-        dH, dg = extra_normal
-        H, g, key = sp.csc_matrix(H + pattern.reduce_matrix(dH)), g + dg, None
-    fact = factorize(H, backend, what, preordered=backend == "cholmod", pattern_key=key,
-                     diagonal=None if key is None else pattern.diagonal(H))
-    return EdgeSystem(pattern, fact, g)
+    return factor_assembled(pattern, H, g, solver, what, extra_normal)
 
 
 def refine_positions_linear(
@@ -315,12 +398,18 @@ def gauss_newton_system(
     GTSAM's objective at `poses` (`EdgeSystem.cost`, the edges' alone: `objective` adds the
     `extra` rows' cost) from the residuals it linearises, which `graph_cost` would compute
     again, bit for bit."""
+    info = graph.information
     e, Ai, Aj = se2.residual_jacobians_at(poses, graph.i, graph.j, graph.measurement)
-    system = factor_edge_system(
-        graph.i, graph.j, graph.n_poses, Ai, Aj, graph.information, e, anchor, solver,
-        ordering, "Gauss-Newton step", None if extra is None else extra.pose_normal(poses),
-    )
-    return replace(system, cost=float(residual_costs(graph.information, e).sum()))
+    pattern = edge_pattern(graph.i, graph.j, graph.n_poses, 3, anchor, solver, ordering)
+    H = pattern.upper_matrix(pose_normal_upper(Ai, Aj, info))
+    g = edge_gradient(graph.i, graph.j, Ai, Aj, info, e, graph.n_poses)
+    cost = float(residual_costs(info, e).sum())
+    # the Jacobians and residuals are released before the factorization, the largest
+    # allocation of the solve, so that it can reuse their memory instead of fresh pages
+    del e, Ai, Aj
+    system = factor_assembled(pattern, H, g, solver, "Gauss-Newton step",
+                              None if extra is None else extra.pose_normal(poses))
+    return replace(system, cost=cost)
 
 
 def objective(graph: PoseGraph, poses: FloatArray, extra: PositionRows | None = None) -> float:
@@ -360,6 +449,7 @@ def gauss_newton_step(
         if cost_before is None and system.cost is not None:  # the objective at `poses`
             cost_before = system.cost + (0.0 if extra is None else
                                          extra.cost(poses[:, 0] + 1j * poses[:, 1]))
+        del system  # its factor's memory serves the candidates' position solves
     else:
         delta = delta_at(poses)
     if anchor_position is None:

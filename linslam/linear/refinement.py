@@ -87,6 +87,8 @@ def refine_estimate(
 
     cg_steps: list[PcgStep] = []
     delta_at = step_solver(graph, config, fixed_anchor, rows, position_factor, cg_steps)
+    del position_factor  # (kept by `delta_at` when it preconditions with it) the memory of an
+    # unused factor serves the Gauss-Newton system's
     alphas: list[float] = []
     before: float | None = None
     after: float | None = None

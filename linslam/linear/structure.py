@@ -298,21 +298,31 @@ class BlockPattern:
     def _node_sums(self, upper: NDArray) -> NDArray:
         """The matrix's data from the upper triangles: per component of the node-level k x k
         blocks, one `np.bincount` over the edges' four node pairs (`NodePattern.slots`), in
-        edge order as the operators sum, then put in CSC order (`position`). No per-entry
-        index array of the edges' blocks is formed."""
+        edge order as the operators sum, written straight to the component's data positions
+        (`node_at`). No per-entry index array of the edges' blocks, and no node-level copy of
+        the sums, is formed."""
         k = self.k
         source, sign = _node_layout(k)
         slots = self.nodes.slots
         length = len(self.nodes.rows) + 1
         is_complex = np.iscomplexobj(upper)
-        sums = np.empty((length - 1, k * k), dtype=np.complex128 if is_complex else np.float64)
+        data = np.empty(self.nnz, dtype=np.complex128 if is_complex else np.float64)
+        at = self.node_at
         for c in range(k * k):
             w = np.take(upper, source[c], axis=1)  # (m, 4), edge-major like `slots`
             # each part written in place (`.real` of a real array is the array itself)
-            sums.real[:, c] = np.bincount(slots, w.real.ravel(), length)[:-1]
+            data.real[at[:, c]] = np.bincount(slots, w.real.ravel(), length)[:-1]
             if is_complex:
-                sums.imag[:, c] = np.bincount(slots, (w.imag * sign[c]).ravel(), length)[:-1]
-        return np.take(sums.reshape(-1), self.position)
+                data.imag[at[:, c]] = np.bincount(slots, (w.imag * sign[c]).ravel(), length)[:-1]
+        return data
+
+    @cached_property
+    def node_at(self) -> SparseIndexArray:
+        """(node-level entries, k^2): the data position of component a k + b of each node-level
+        block entry (`position` inverted)."""
+        at = np.empty(self.nnz, dtype=self.position.dtype)
+        at[np.asarray(self.position)] = np.arange(self.nnz, dtype=self.position.dtype)
+        return at.reshape(-1, self.k * self.k)
 
     @property
     def assembled_by_operator(self) -> bool:
@@ -330,7 +340,7 @@ class BlockPattern:
         k = self.k
         nnz = self.nnz
         at = np.empty(nnz + k * k, dtype=np.int64)  # node-level block entry -> data position
-        at[np.asarray(self.position)] = np.arange(nnz)
+        at[:nnz] = self.node_at.reshape(-1)
         at[nnz:] = nnz  # the held pairs' slot (`NodePattern.slots`) and its components
         up_r, up_c, off = triangle(k)
         rows = np.concatenate([up_r, up_c[off]])

@@ -191,6 +191,24 @@ def test_the_written_out_normal_blocks_equal_the_batched_products():
                                atol=1e-12 * np.abs(ref).max())
 
 
+def test_the_pose_normal_triangles_equal_the_batched_products_on_se2_jacobians():
+    from linslam.linear.gauss_newton import edge_normal_upper, pose_normal_upper
+
+    rng = np.random.default_rng(13)
+    n, m = 30, 80
+    poses = np.column_stack([rng.normal(0, 5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    i, j = rng.integers(0, n, m), rng.integers(0, n, m)
+    z = np.column_stack([rng.normal(0, 2, (m, 2)), rng.uniform(-np.pi, np.pi, m)])
+    z[:5, 2] = 1e-6  # the small-angle branch of the Jacobians
+    _, Ai, Aj = se2.residual_jacobians_at(poses, i, j, z)
+    B = rng.normal(size=(m, 3, 3))
+    W = B @ np.swapaxes(B, 1, 2) + np.eye(3)  # full, correlated information
+    ref = edge_normal_upper(Ai, Aj, W)
+    got = pose_normal_upper(Ai, Aj, W)
+    assert got.shape == ref.shape and got.flags.c_contiguous
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
 def test_the_gauss_newton_system_carries_gtsams_objective_at_its_linearisation_point():
     from linslam.linear.gauss_newton import gauss_newton_system
 

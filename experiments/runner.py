@@ -252,7 +252,7 @@ def _write_folder(spec: ExperimentSpec, trials: list[Trial], out: Path) -> str |
     if source is not None and source.is_file():
         with atomic_write(out / "config.toml") as fh:
             fh.write(source.read_text(encoding="utf-8"))
-    env = environment() | {"trial_blas_threads": TRIAL_BLAS_THREADS}
+    env: dict[str, Any] = {**environment(), "trial_blas_threads": TRIAL_BLAS_THREADS}
     with atomic_write(out / "env.json") as fh:
         json.dump(env, fh, indent=1)
     commit = env["git"]["commit"]

@@ -268,7 +268,7 @@ class PoseGraph:
 
     def with_edges(self, keep: BoolArray | IntArray) -> PoseGraph:
         """A copy keeping only the selected edges (a boolean mask or indices)."""
-        sel = np.asarray(keep)
+        sel = keep if isinstance(keep, np.ndarray) else np.asarray(keep)
         lines = self.edge_lines()
         return replace(
             self,

@@ -157,9 +157,9 @@ def build_edge_equations(
         # array by array: an (m, 12) stack of them would be the build's largest allocation)
         finite = np.ones(m, dtype=np.bool_)
         for w, cs in ((weight_x, cx), (weight_y, cy)):
-            for c in cs[:3]:
-                finite &= np.isfinite(c)
-                finite &= np.isfinite(w * (c.real**2 + c.imag**2))
+            for coef in cs[:3]:
+                finite &= np.isfinite(coef)
+                finite &= np.isfinite(w * (coef.real**2 + coef.imag**2))
     if not finite.all():
         raise non_finite_error(graph, int(np.flatnonzero(~finite)[0]), axis_length, form,
                                eps_thres)

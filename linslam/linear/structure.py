@@ -25,7 +25,7 @@ import hashlib
 import weakref
 from dataclasses import dataclass, field
 from functools import cache, cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -317,7 +317,7 @@ class BlockPattern:
         return data
 
     @cached_property
-    def node_at(self) -> SparseIndexArray:
+    def node_at(self) -> NDArray[np.signedinteger[Any]]:
         """(node-level entries, k^2): the data position of component a k + b of each node-level
         block entry (`position` inverted)."""
         at = np.empty(self.nnz, dtype=self.position.dtype)

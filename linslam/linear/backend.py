@@ -356,8 +356,10 @@ def solve_linear(
         if cells is not None and cells.n_cells > 1:
             est = solve_local_anchors(graph, config, cells, method, time.perf_counter() - t)
         else:  # one cell: the partition is passed on, so it is not searched for again
-            est = finish_linear(graph, config, solve_virtual(graph, config, extra), method,
-                                cells)
+            # the stage is released before the refinement, whose factorizations can then
+            # reuse its memory
+            start = virtual_estimate(graph, config, solve_virtual(graph, config, extra))
+            est = refine_virtual(graph, config, start, method, cells)
     est.diagnostics["blas_threads"] = threads
     return est
 
@@ -370,6 +372,39 @@ def finish_linear(
     configs that differ only in those steps' knobs (as parameter sweeps do). `cells`: the
     local anchors' partition from the stage's anchor when the caller has it
     (`local_anchor_cells`)."""
+    return refine_virtual(graph, config, virtual_estimate(graph, config, stage), method, cells)
+
+
+@dataclass(frozen=True)
+class VirtualEstimate:
+    """Steps 4-5 on a solved stage (scale, rotations), with everything the refinement and the
+    estimate's record need from the stage, so that the stage (its equation system, the
+    largest allocation before the refinement) need not outlive them."""
+
+    anchor: int
+    free: bool
+    """`VirtualStage.free`: absolute GPS equations fix the gauge."""
+    gps: GpsEquations | None
+    gps_calibration: float | None
+    gps_build_s: float
+    rho: float
+    scale_message: str
+    positions: ComplexArray
+    """(n,) the node positions of v(rho)."""
+    theta: FloatArray
+    """(n,) the recovered rotations."""
+    phases: dict[str, float]
+    """build, factorize, solve, scale and rotations seconds."""
+    diagnostics: dict
+    """The stage's and the scale's entries of the estimate's diagnostics (solver, rho, the
+    residuals of the virtual-point equations at rho, the virtual points)."""
+
+
+def virtual_estimate(
+    graph: PoseGraph, config: LinearConfig, stage: VirtualStage
+) -> VirtualEstimate:
+    """Steps 4-5 (scale, rotations) on a solved stage, checked to match `config`'s equation
+    knobs."""
     for name in STAGE_FIELDS:
         if stage.config.flat_value(name) != config.flat_value(name):
             raise ValueError(f"finish_linear: the stage was built with a different {name}")
@@ -379,7 +414,6 @@ def finish_linear(
 
     gps = stage.gps
     rows = gps.rows if gps is not None else None
-    fixed_anchor: int | None = None if stage.free else anchor
     t = time.perf_counter()
     scale_diag: dict = {}
     if stage.free:
@@ -412,41 +446,9 @@ def finish_linear(
         theta = rotations_direct(positions, virtual_x)
     phases["rotations"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    diagnostics: dict = {}
-    message = f"rho = {rho:.6g} ({scale_message})"
-    if gps is not None:
-        message += "; " + gps.summary()
-    if graph.n_edges == 0:  # one pose (a connected graph with no edge): nothing to refine
-        refined = Refined(se2.from_heading(positions, theta), None, 0, "")
-    else:
-        theta, refine_config = local_anchors(graph, config, theta, anchor, diagnostics, cells)
-        refined = refine_estimate(graph, refine_config, theta, positions, anchor, fixed_anchor,
-                                  rows)
-    # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
-    # None: evaluating it is the harness's scoring, not part of the method or its time)
-    poses, cost, iterations = refined.poses, refined.cost, refined.iterations
-    diagnostics.update(refined.diagnostics)
-    if refined.message:
-        message += "; " + refined.message
-    phases["refinement"] = time.perf_counter() - t
-
-    if gps is not None:
-        diagnostics.update(gps.diagnostics(), gps_weight_calibration=stage.gps_calibration,
-                           gps_build_s=stage.gps_build_s)
-        if rows is not None and gps.fixes is not None:
-            if stage.free:
-                poses_gps = poses.copy()
-            else:
-                a, b = similarity_to_fixes(poses[:, 0] + 1j * poses[:, 1], gps.fixes)
-                poses_gps = apply_similarity(poses, a, b)
-                diagnostics["gps_similarity"] = [abs(a), float(np.angle(a)), b.real, b.imag]
-            diagnostics["poses_gps"] = poses_gps
-            diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
-    poses = to_graph_frame(graph, poses, graph.anchor if config.anchor is None else anchor)
     r = sol.residual(system, rho)
     r2 = r.real**2 + r.imag**2
-    diagnostics.update(
+    diagnostics = dict(
         preset=preset_name(config),
         anchor=anchor,
         solver=sol.solver,
@@ -465,6 +467,53 @@ def finish_linear(
         virtual0=sol.virtual0,
         virtual1=sol.virtual1,
     )
+    return VirtualEstimate(anchor, stage.free, gps, stage.gps_calibration, stage.gps_build_s,
+                           rho, scale_message, positions, theta, phases, diagnostics)
+
+
+def refine_virtual(
+    graph: PoseGraph, config: LinearConfig, start: VirtualEstimate, method: str = "linear",
+    cells: HopCells | None = None,
+) -> Estimate:
+    """Step 6 (the configured refinement) from `virtual_estimate`'s rotations and positions,
+    and the estimate in the graph's frame."""
+    anchor, gps, theta, positions = start.anchor, start.gps, start.theta, start.positions
+    rows = gps.rows if gps is not None else None
+    fixed_anchor: int | None = None if start.free else anchor
+    phases = dict(start.phases)
+    t = time.perf_counter()
+    diagnostics: dict = {}
+    message = f"rho = {start.rho:.6g} ({start.scale_message})"
+    if gps is not None:
+        message += "; " + gps.summary()
+    if graph.n_edges == 0:  # one pose (a connected graph with no edge): nothing to refine
+        refined = Refined(se2.from_heading(positions, theta), None, 0, "")
+    else:
+        theta, refine_config = local_anchors(graph, config, theta, anchor, diagnostics, cells)
+        refined = refine_estimate(graph, refine_config, theta, positions, anchor, fixed_anchor,
+                                  rows)
+    # refined.cost: GTSAM's objective at the final poses, when a step computed it (otherwise
+    # None: evaluating it is the harness's scoring, not part of the method or its time)
+    poses, cost, iterations = refined.poses, refined.cost, refined.iterations
+    diagnostics.update(refined.diagnostics)
+    if refined.message:
+        message += "; " + refined.message
+    phases["refinement"] = time.perf_counter() - t
+
+    if gps is not None:
+        diagnostics.update(gps.diagnostics(), gps_weight_calibration=start.gps_calibration,
+                           gps_build_s=start.gps_build_s)
+        if rows is not None and gps.fixes is not None:
+            if start.free:
+                poses_gps = poses.copy()
+            else:
+                a, b = similarity_to_fixes(poses[:, 0] + 1j * poses[:, 1], gps.fixes)
+                poses_gps = apply_similarity(poses, a, b)
+                diagnostics["gps_similarity"] = [abs(a), float(np.angle(a)), b.real, b.imag]
+            diagnostics["poses_gps"] = poses_gps
+            diagnostics["gps_cost"] = rows.cost(poses[:, 0] + 1j * poses[:, 1])
+    poses = to_graph_frame(graph, poses, graph.anchor if config.anchor is None else anchor)
+    diagnostics.update(start.diagnostics)
     setup_s = phases["build"]
     return Estimate(
         poses=poses,

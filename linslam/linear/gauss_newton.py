@@ -72,7 +72,7 @@ def edge_normal_upper(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> Flo
     return np.take(blocks.reshape(len(blocks), -1), upper_flat(Ai.shape[2]), axis=1)
 
 
-#: `pose_normal_upper`: the Jacobians' entries read, as flat (row 3 + column) positions of a
+#: `pose_normal_upper`: the Jacobians' entries read, as flat (3 row + column) positions of a
 #: 3 x 3 block: rows 0 and 1 of every column, then row 2 of the heading column (the others are 0)
 _POSE_ROWS = (0, 1, 2, 3, 4, 5, 8)
 #: the information matrix's upper triangle, flat positions of (0,0) (0,1) (0,2) (1,1) (1,2) (2,2)
@@ -82,46 +82,44 @@ _INFO_UPPER = (0, 1, 2, 4, 5, 8)
 def pose_normal_upper(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
     """`edge_normal_upper(Ai, Aj, weight)` for SE(2) relative-pose Jacobians (m, 3, 3), whose
     heading rows are (0, 0, c) (`se2.residual_jacobians_at`: c = -1 for x_i, 1 for x_j), and
-    symmetric weights (m, 3, 3); the entries in row 2, columns 0 and 1 are not read.
+    symmetric weights (m, 3, 3) (their upper triangles are read); the entries in row 2,
+    columns 0 and 1 are not read.
 
-    Written out on contiguous per-edge columns: W J column by column (9 products for a
-    position column, 15 for a heading one), then each upper entry as the dot product of two
-    columns, two terms where either column is a position one. A batched (m, 3, 6) matrix
-    product reads strided 3 x 6 matrices one at a time and forms J, W J and the full 6 x 6
-    blocks before the triangle is taken; this forms the triangle alone, in about a third of
-    the time and half the memory."""
+    Written out on per-edge columns: for each column b of J = [Ai Aj], W J[:, b] (9 products
+    for a position column, 15 for the heading ones), then the upper entries (a, b), a <= b,
+    as dot products of J's column a with it, two terms where a is a position column. A
+    batched (m, 3, 6) matrix product reads strided 3 x 6 matrices one at a time and forms J,
+    W J and the full 6 x 6 blocks before the triangle is taken; this forms the triangle
+    alone, with temporaries of 18 m numbers (a first call pays for every fresh page)."""
     m = len(Ai)
-    parts = np.empty((20, m))
+    parts = np.empty((14, m))  # contiguous copies of the entries read, Ai's then Aj's
     parts[0:7] = np.take(Ai.reshape(m, 9), _POSE_ROWS, axis=1).T
     parts[7:14] = np.take(Aj.reshape(m, 9), _POSE_ROWS, axis=1).T
-    parts[14:20] = np.take(weight.reshape(m, 9), _INFO_UPPER, axis=1).T
-    w00, w01, w02, w11, w12, w22 = parts[14:20]
-    # column c of J = [Ai Aj] (c < 3: Ai's column c, else Aj's column c - 3): rows 0, 1 and,
-    # for the heading columns 2 and 5, row 2
+    flat_weight = weight.reshape(m, 9)
+    w00, w01, w02, w11, w12, w22 = (flat_weight[:, q] for q in _INFO_UPPER)
+    weight_rows = ((w00, w01, w02), (w01, w11, w12), (w02, w12, w22))
+    # column c of J (c < 3: Ai's column c, else Aj's column c - 3): rows 0, 1 and, for the
+    # heading columns 2 and 5, row 2
     xs = [parts[0], parts[1], parts[2], parts[7], parts[8], parts[9]]
     ys = [parts[3], parts[4], parts[5], parts[10], parts[11], parts[12]]
     zs = {2: parts[6], 5: parts[13]}
-    wj = np.empty((3, 6, m))  # W J, by row, then column
+    wj = np.empty((3, m))  # W J[:, b]
     tmp = np.empty(m)
-    for c in range(6):
-        x, y = xs[c], ys[c]
-        for row, (wx, wy, wz) in enumerate(((w00, w01, w02), (w01, w11, w12), (w02, w12, w22))):
-            out = wj[row, c]
-            np.multiply(wx, x, out=out)
-            out += np.multiply(wy, y, out=tmp)
-            if c in zs:
-                out += np.multiply(wz, zs[c], out=tmp)
-    upper = np.empty((21, m))
-    u = 0
-    for a in range(6):
-        for b in range(a, 6):
-            out = upper[u]
-            np.multiply(xs[a], wj[0, b], out=out)
-            out += np.multiply(ys[a], wj[1, b], out=tmp)
+    upper = np.empty((m, 21))
+    for b in range(6):
+        for row, (wx, wy, wz) in enumerate(weight_rows):
+            out = wj[row]
+            np.multiply(wx, xs[b], out=out)
+            out += np.multiply(wy, ys[b], out=tmp)
+            if b in zs:
+                out += np.multiply(wz, zs[b], out=tmp)
+        for a in range(b + 1):
+            out = upper[:, 6 * a - a * (a - 1) // 2 + b - a]  # (a, b) in np.triu_indices(6)
+            np.multiply(xs[a], wj[0], out=out)
+            out += np.multiply(ys[a], wj[1], out=tmp)
             if a in zs:
-                out += np.multiply(zs[a], wj[2, b], out=tmp)
-            u += 1
-    return np.ascontiguousarray(upper.T)
+                out += np.multiply(zs[a], wj[2], out=tmp)
+    return upper
 
 
 def difference_normal_upper(A: FloatArray, weight: FloatArray) -> FloatArray:

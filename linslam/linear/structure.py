@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from linslam.linear.amd import amd_order
 from linslam.linear.factor_cache import LRU, _cholmod, clear_symbolic_cache
 from linslam.types import FloatArray, IntArray, SparseIndexArray
 
@@ -116,8 +117,9 @@ def node_adjacency(i: IntArray, j: IntArray, n: int) -> sp.csc_matrix:
 def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto") -> IntArray:
     """A fill-reducing permutation of the n nodes: position q of the order holds node perm[q].
 
-    Computed by CHOLMOD's analysis of the node graph's pattern; the identity for "natural" or
-    without scikit-sparse. Cached by the graph structure.
+    Computed by CHOLMOD's analysis of the node graph's pattern (AMD by libamd directly when it
+    loads: `linslam.linear.amd`); the identity for "natural" or without scikit-sparse. Cached by
+    the graph structure.
     """
     if ordering == "natural" or _cholmod is None or n <= 1:
         return np.arange(n)
@@ -129,6 +131,10 @@ def node_ordering(i: IntArray, j: IntArray, n: int, ordering: Ordering = "auto")
         return hit
     if ordering == "cheapest":
         return _ORDERINGS.store(key, cheapest_ordering(i, j, n)[1])
+    if ordering == "amd":  # AMD alone, without CHOLMOD's analysis around it (`linslam.linear.amd`)
+        perm = amd_order(node_adjacency(i, j, n))
+        if perm is not None:
+            return _ORDERINGS.store(key, perm)
     factor = _cholmod.analyze(node_adjacency(i, j, n), mode="simplicial", ordering_method=ordering)
     return _ORDERINGS.store(key, np.asarray(factor.P(), dtype=np.int64))
 

@@ -88,7 +88,9 @@ def test_best_preset_recovers_noise_free_graphs_exactly():
     assert est.diagnostics["gn_cost_before"] < 1e-16
     without = solve_linear(g, dataclasses.replace(best_preset(), heading_solve=False))
     assert without.cost is not None and without.cost < 1e-16
-    assert without.diagnostics["gn_step"] == 1.0
+    # Procedure 9's rotations are exact on noise-free data too: the step starts at rounding
+    # level (whether its full length lowers a cost of 1e-26 further is rounding, not asserted)
+    assert without.diagnostics["gn_cost_before"] < 1e-16
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -229,9 +229,12 @@ def test_auto_ordering_is_amd_on_the_node_graph_below_metis_above(monkeypatch):
     g = grid_with_loops(12, 14)
     structure.clear_caches()
     auto = structure.node_ordering(g.i, g.j, g.n_poses, "auto")
+    assert np.array_equal(auto, structure.node_ordering(g.i, g.j, g.n_poses, "amd"))
+    # libamd's ordering or CHOLMOD's (postordered) AMD: the same fill
     amd = structure._cholmod.analyze(structure.node_adjacency(g.i, g.j, g.n_poses),
                                      mode="simplicial", ordering_method="amd").P()
-    assert np.array_equal(auto, amd)
+    assert (dense_factor_flops(g.i, g.j, g.n_poses, auto)
+            == dense_factor_flops(g.i, g.j, g.n_poses, amd))
     monkeypatch.setattr(structure, "METIS_ABOVE", g.n_poses - 1)
     structure.clear_caches()
     assert np.array_equal(structure.node_ordering(g.i, g.j, g.n_poses, "auto"),

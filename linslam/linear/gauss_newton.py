@@ -302,14 +302,19 @@ def position_equations(graph: PoseGraph, theta: FloatArray) -> PositionEquations
                       I_tt[:, 0, 0] * I_tr[:, 1] - I_tt[:, 1, 0] * I_tr[:, 0]], -1)
     shift *= (e_r / det_tt)[:, None]
     # V^-1 Rz^T and V^-1 Rz^T R_i^T are scaled rotations: V^-1 = s R(psi) with
-    # (s cos psi, s sin psi) = (a, -b) / det, det = a^2 + b^2 (`se2.log_translation_inverse`)
+    # (s cos psi, s sin psi) = (a, -b) / det, det = a^2 + b^2 (`se2.log_translation_inverse`),
+    # so as complex numbers V^-1 Rz^T = (a - i b) / det e^(-i theta_z), and R_i^T multiplies it
+    # by e^(-i theta_i) (the headings' cosines and sines once per node, no arctan2)
     a, b = se2.sinc_terms(e_r)
     det = a * a + b * b
-    scale = 1.0 / np.sqrt(det)
-    psi = np.arctan2(-b, a)
-    M = scale[:, None, None] * rotation_matrices(psi - z[:, 2] - theta[graph.i])
-    # c = -(V^-1 Rz^T) t_z + shift, V^-1 Rz^T = scale R(psi - theta_z), written into shift
-    cv, sv = scale * np.cos(psi - z[:, 2]), scale * np.sin(psi - z[:, 2])
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    cv, sv = (a * cz - b * sz) / det, -(a * sz + b * cz) / det  # V^-1 Rz^T = [[cv, -sv], [sv, cv]]
+    ct, st = np.cos(theta), np.sin(theta)
+    ci, si = ct[graph.i], st[graph.i]
+    mc, ms = cv * ci + sv * si, sv * ci - cv * si  # times e^(-i theta_i)
+    M = np.empty((len(det), 2, 2))
+    M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1] = mc, -ms, ms, mc
+    # c = -(V^-1 Rz^T) t_z + shift, written into shift
     c = shift
     c[:, 0] -= cv * z[:, 0] - sv * z[:, 1]
     c[:, 1] -= sv * z[:, 0] + cv * z[:, 1]

@@ -317,18 +317,19 @@ class BlockPattern:
         for c in range(k * k):
             w = np.take(upper, source[c], axis=1)  # (m, 4), edge-major like `slots`
             # each part written in place (`.real` of a real array is the array itself)
-            data.real[at[:, c]] = np.bincount(slots, w.real.ravel(), length)[:-1]
+            data.real[at[c]] = np.bincount(slots, w.real.ravel(), length)[:-1]
             if is_complex:
-                data.imag[at[:, c]] = np.bincount(slots, (w.imag * sign[c]).ravel(), length)[:-1]
+                data.imag[at[c]] = np.bincount(slots, (w.imag * sign[c]).ravel(), length)[:-1]
         return data
 
     @cached_property
     def node_at(self) -> NDArray[np.signedinteger[Any]]:
-        """(node-level entries, k^2): the data position of component a k + b of each node-level
-        block entry (`position` inverted)."""
+        """(k^2, node-level entries): the data position of component a k + b of each
+        node-level block entry (`position` inverted; one contiguous row per component, which
+        the node-level sums scatter to)."""
         at = np.empty(self.nnz, dtype=self.position.dtype)
         at[np.asarray(self.position)] = np.arange(self.nnz, dtype=self.position.dtype)
-        return at.reshape(-1, self.k * self.k)
+        return np.ascontiguousarray(at.reshape(-1, self.k * self.k).T)
 
     @property
     def assembled_by_operator(self) -> bool:
@@ -346,7 +347,7 @@ class BlockPattern:
         k = self.k
         nnz = self.nnz
         at = np.empty(nnz + k * k, dtype=np.int64)  # node-level block entry -> data position
-        at[:nnz] = self.node_at.reshape(-1)
+        at[:nnz] = self.node_at.T.reshape(-1)
         at[nnz:] = nnz  # the held pairs' slot (`NodePattern.slots`) and its components
         up_r, up_c, off = triangle(k)
         rows = np.concatenate([up_r, up_c[off]])

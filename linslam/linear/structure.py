@@ -478,8 +478,8 @@ class NodePattern:
     q: IntArray
     """(m, 2, 2) the node-level data position of each edge's (end, end) pair, -1 when either
     end is held."""
-    rows: IntArray
-    """Node-level CSC row indices (sorted within each column)."""
+    rows: NDArray[np.signedinteger[Any]]
+    """Node-level CSC row indices (sorted within each column; int32 while N^2 fits)."""
     ptr: IntArray
     """(N + 1,) node-level CSC column pointers."""
 
@@ -508,12 +508,16 @@ def node_pattern(i: IntArray, j: IntArray, n: int, fixed: int, ordering: Orderin
     rank = node_rank(node_ordering(i, j, n, ordering), fixed)
     N = int(np.count_nonzero(rank >= 0))
     m = len(i)
-    ri, rj = rank[np.asarray(i)], rank[np.asarray(j)]
+    # the keys in 32 bits while N^2 fits: half the memory and a faster sort
+    key_type: type[np.signedinteger[Any]] = (
+        np.int32 if N * (N + 1) < np.iinfo(np.int32).max else np.int64)
+    ri: NDArray[np.signedinteger[Any]] = rank[np.asarray(i)].astype(key_type, copy=False)
+    rj: NDArray[np.signedinteger[Any]] = rank[np.asarray(j)].astype(key_type, copy=False)
     # the column-major keys c N + r of each edge's (end, end) pairs, (0, 0), (0, 1), (1, 0),
     # (1, 1) as (row end, column end), then the diagonal; a pair on the held node gets the
     # key N^2, which sorts after every real one (written on whole columns: no masks, no
     # broadcast views, whose short inner loops cost more than the arithmetic)
-    lin = np.empty(4 * m + N, dtype=np.int64)
+    lin = np.empty(4 * m + N, dtype=key_type)
     pairs = lin[: 4 * m].reshape(4, m)
     np.multiply(ri, N, out=pairs[0])
     pairs[1] = rj * N
@@ -527,7 +531,7 @@ def node_pattern(i: IntArray, j: IntArray, n: int, fixed: int, ordering: Orderin
         block = pairs[:, held]
         block[on_held] = N * N
         pairs[:, held] = block
-    lin[4 * m:] = np.arange(N) * (N + 1)
+    lin[4 * m:] = np.arange(N, dtype=key_type) * (N + 1)
     uniq, inverse = np.unique(lin, return_inverse=True)
     if len(held):
         uniq = uniq[:-1]  # the held pairs' key

@@ -19,20 +19,31 @@ import scipy.sparse as sp
 
 from linslam.types import IntArray
 
+#: the shared library's names tried before a search (the development link, then SuiteSparse 7
+#: and 5's sonames)
+SONAMES = ("libamd.so", "libamd.so.3", "libamd.so.2")
+
 #: amd_l_order's status codes that come with a valid permutation (AMD_OK, AMD_OK_BUT_JUMBLED)
 AMD_VALID = (0, 1)
 
 
 @cache
 def amd_library() -> ctypes.CDLL | None:
-    """The libamd handle with `amd_l_order` declared, or None when it cannot be loaded."""
-    name = ctypes.util.find_library("amd")
-    if name is None:
-        return None
-    try:
-        lib = ctypes.CDLL(name)
-        order = lib.amd_l_order
-    except (OSError, AttributeError):
+    """The libamd handle with `amd_l_order` declared, or None when it cannot be loaded: by the
+    dynamic loader's own names first (CHOLMOD has usually loaded it already), then by
+    `ctypes.util.find_library`, which runs ldconfig (about a millisecond)."""
+    lib = None
+    for name in (*SONAMES, None):
+        path = ctypes.util.find_library("amd") if name is None else name
+        if path is None:
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+            order = lib.amd_l_order
+            break
+        except (OSError, AttributeError):
+            lib = None
+    if lib is None:
         return None
     pointer = ctypes.c_void_p
     order.argtypes = [ctypes.c_int64, pointer, pointer, pointer, pointer, pointer]

@@ -50,3 +50,16 @@ def test_amd_order_is_none_without_the_library(monkeypatch):
     monkeypatch.setattr(amd, "amd_library", lambda: None)
     g = grid_with_loops(4, 5)
     assert amd.amd_order(structure.node_adjacency(g.i, g.j, g.n_poses)) is None
+
+
+@needs_amd
+def test_libamd_is_found_by_search_when_its_sonames_do_not_load(monkeypatch):
+    monkeypatch.setattr(amd, "SONAMES", ("libamd-not-installed.so.0",))
+    amd.amd_library.cache_clear()
+    try:
+        assert amd.amd_library() is not None  # ctypes.util.find_library's search
+        monkeypatch.setattr(amd.ctypes.util, "find_library", lambda name: None)
+        amd.amd_library.cache_clear()
+        assert amd.amd_library() is None
+    finally:
+        amd.amd_library.cache_clear()

@@ -31,7 +31,7 @@ AMD_VALID = (0, 1)
 def amd_library() -> ctypes.CDLL | None:
     """The libamd handle with `amd_l_order` declared, or None when it cannot be loaded: by the
     dynamic loader's own names first (CHOLMOD has usually loaded it already), then by
-    `ctypes.util.find_library`, which runs ldconfig (about a millisecond)."""
+    `ctypes.util.find_library`, which runs ldconfig in a subprocess."""
     lib = None
     for name in (*SONAMES, None):
         path = ctypes.util.find_library("amd") if name is None else name

@@ -382,13 +382,19 @@ class VirtualEstimate:
     largest allocation before the refinement) need not outlive them."""
 
     anchor: int
+    """The pose whose frame fixed the gauge (`VirtualStage.anchor`)."""
     free: bool
     """`VirtualStage.free`: absolute GPS equations fix the gauge."""
     gps: GpsEquations | None
+    """`VirtualStage.gps`: the GPS equations (their rows serve the refinement)."""
     gps_calibration: float | None
+    """`VirtualStage.gps_calibration`."""
     gps_build_s: float
+    """`VirtualStage.gps_build_s`."""
     rho: float
+    """The fitted scale (1 with absolute GPS equations)."""
     scale_message: str
+    """How rho was chosen, for the estimate's message."""
     positions: ComplexArray
     """(n,) the node positions of v(rho)."""
     theta: FloatArray

@@ -105,3 +105,28 @@ def test_the_benchmarks_are_the_only_harnesses_with_an_argument_parser():
     folder = Path(measure.__file__).parent
     parsers = sorted(p.name for p in folder.glob("*.py") if "argparse" in p.read_text())
     assert parsers == ["bench.py", "time_to_accuracy.py"]
+
+
+def test_a_pinned_run_pins_the_linear_back_ends_own_blas_threads(monkeypatch):
+    from linslam.linear import threads
+
+    # above SUPERNODAL_ABOVE unknowns the back-end would take every usable core, over the
+    # caller's threadpoolctl limit, unless its own knob says the pin
+    assert measure.pinned_overrides("linear-best", {}, 1) == {"blas_threads": "1"}
+    assert measure.pinned_overrides("linear-paper", {}, 2) == {"blas_threads": "2"}
+    assert measure.pinned_overrides("linear-best", {"blas_threads": "2"}, 1) == {
+        "blas_threads": "2"}
+    assert measure.pinned_overrides("gtsam-lm", {}, 1) == {}
+    seen: list[int] = []
+    original = threads.choose_blas_threads
+
+    def spy(largest: int, requested: int | None = None) -> int:
+        seen.append(original(largest, requested))
+        return seen[-1]
+
+    monkeypatch.setattr("linslam.linear.backend.choose_blas_threads", spy)
+    monkeypatch.setattr(threads, "usable_cores", lambda: 2)
+    monkeypatch.setattr(threads, "SUPERNODAL_ABOVE", 0)
+    out = measure.solve_once(measure.SolveRequest("manhattan-300", "linear-best", {}, None, 1,
+                                                  reset_peak=False))
+    assert out["status"] == "ok" and seen == [1]

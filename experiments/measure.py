@@ -414,9 +414,10 @@ class SolveRequest:
 def pinned_overrides(method: str, overrides: Mapping[str, str],
                      blas_threads: int) -> dict[str, str]:
     """`overrides` with the linear back-end's `blas_threads` set to the pin when they leave it
-    unset: that back-end sets its own BLAS threads for each solve (`linslam.linear.threads`;
-    the usable cores above `SUPERNODAL_ABOVE` unknowns), over a caller's threadpoolctl limit,
-    so a run pinned to N threads says N to it too. Other methods' overrides are unchanged."""
+    unset: that back-end sets its own BLAS threads for each solve (`linslam.linear.threads`),
+    so a run pinned to N threads says N to it too, explicitly, and the record's config shows
+    it (its automatic choice also stays within the limit in force). Other methods' overrides
+    are unchanged."""
     from linslam.linear.config import LinearConfig
     from linslam.methods import get_method
 

@@ -189,7 +189,8 @@ class SolverOptions:
     blas_threads: int | None = None
     """BLAS threads during the solve; None ("auto"): one while every system is factored
     simplicially, the usable cores when one is large enough for the supernodal factorization's
-    dense blocks (`linslam.linear.threads`). Set for the solve, never inherited; reported as
+    dense blocks, at most the BLAS threads in force when the solve starts (a caller's limit
+    holds; `linslam.linear.threads`). Set for the solve; reported as
     `diagnostics["blas_threads"]`."""
 
     def __post_init__(self) -> None:

@@ -4,9 +4,11 @@ Solver plumbing (beyond the paper). The back-end's BLAS calls do dense work only
 CHOLMOD's supernodal factorization, which `sparse_solve.factorize` uses for systems of more
 than `SUPERNODAL_ABOVE` unknowns; below that every BLAS call is small (simplicial LDL^T, batched
 2k x 2k blocks) and extra threads only add their wake-up and spinning to each call. So "auto"
-(`blas_threads=None`) takes one thread while the largest system is simplicial and the process's
-usable cores above it, and the count is set with threadpoolctl for the solve, never inherited
-from the environment; an integer fixes it.
+(`blas_threads=None`) takes one thread while the largest system is simplicial, whatever the
+environment's BLAS setting, and above it the process's usable cores, never more than the BLAS
+threads in force when the solve starts (`blas_limit`: a caller's threadpoolctl limit, or the
+libraries' own setting), so that a caller who pins BLAS, as the benchmarks and the runner do,
+is obeyed; the count is set with threadpoolctl for the solve. An integer fixes it.
 """
 
 from __future__ import annotations
@@ -29,10 +31,20 @@ def usable_cores() -> int:
 
 def choose_blas_threads(largest_system: int, requested: int | None = None) -> int:
     """BLAS threads for a solve whose largest sparse system has `largest_system` unknowns:
-    `requested` when given, else 1 up to `SUPERNODAL_ABOVE` unknowns, `usable_cores()` above."""
+    `requested` when given, else 1 up to `SUPERNODAL_ABOVE` unknowns, above it `usable_cores()`
+    capped by `blas_limit()`."""
     if requested is not None:
         return requested
-    return 1 if largest_system <= SUPERNODAL_ABOVE else usable_cores()
+    if largest_system <= SUPERNODAL_ABOVE:
+        return 1
+    return max(1, min(usable_cores(), blas_limit()))
+
+
+def blas_limit() -> int:
+    """The BLAS threads in force now: the fewest any loaded BLAS library is set to use (the
+    usable cores when none is loaded)."""
+    counts = [lib.num_threads for lib in controller().lib_controllers if lib.user_api == "blas"]
+    return min(counts) if counts else usable_cores()
 
 
 @cache

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from threadpoolctl import threadpool_info
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from linslam.config import to_dict
 from linslam.linear import threads
@@ -16,11 +16,23 @@ from tests.linslam.linear.builders import grid_with_loops
 
 
 def test_small_problems_take_one_thread_large_ones_the_usable_cores():
-    assert threads.choose_blas_threads(10) == 1
-    assert threads.choose_blas_threads(SUPERNODAL_ABOVE) == 1
-    assert threads.choose_blas_threads(SUPERNODAL_ABOVE + 1) == threads.usable_cores()
+    cores = threads.usable_cores()
+    assert cores >= 1
+    with threadpool_limits(limits=cores, user_api="blas"):
+        assert threads.choose_blas_threads(10) == 1
+        assert threads.choose_blas_threads(SUPERNODAL_ABOVE) == 1
+        assert threads.choose_blas_threads(SUPERNODAL_ABOVE + 1) == cores
     assert threads.choose_blas_threads(10, requested=3) == 3
-    assert threads.usable_cores() >= 1
+
+
+def test_a_callers_blas_limit_caps_the_automatic_choice():
+    with threadpool_limits(limits=1, user_api="blas"):
+        assert threads.blas_limit() == 1
+        assert threads.choose_blas_threads(SUPERNODAL_ABOVE + 1) == 1
+        assert threads.choose_blas_threads(SUPERNODAL_ABOVE + 1, requested=2) == 2
+    # small problems take one thread whatever the limit
+    with threadpool_limits(limits=threads.usable_cores(), user_api="blas"):
+        assert threads.choose_blas_threads(10) == 1
 
 
 @pytest.mark.parametrize("preset", [paper_preset, best_preset])

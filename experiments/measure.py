@@ -403,30 +403,12 @@ class SolveRequest:
     data: str | None = None
     """The data directory for data set names (None: `LINSLAM_DATA` or the cache folder)."""
     blas_threads: int = 1
-    """BLAS/OpenMP threads of the solve (threadpoolctl), and the linear back-end's own
-    `blas_threads` unless `overrides` set it (`pinned_overrides`)."""
+    """BLAS/OpenMP threads of the solve (threadpoolctl; the linear back-end's automatic choice
+    stays within it, `linslam.linear.threads.blas_limit`)."""
     reset_peak: bool = True
     """Reset the peak-RSS mark before the solve where possible (`measured_first_call`)."""
     warmup: bool = False
     """Solve `warmup_graph`'s graph with the same method first (`timing_protocol`)."""
-
-
-def pinned_overrides(method: str, overrides: Mapping[str, str],
-                     blas_threads: int) -> dict[str, str]:
-    """`overrides` with the linear back-end's `blas_threads` set to the pin when they leave it
-    unset: that back-end sets its own BLAS threads for each solve (`linslam.linear.threads`),
-    so a run pinned to N threads says N to it too, explicitly, and the record's config shows
-    it (its automatic choice also stays within the limit in force). Other methods' overrides
-    are unchanged."""
-    from linslam.linear.config import LinearConfig
-    from linslam.methods import get_method
-
-    out = dict(overrides)
-    config = get_method(method).config(out)
-    backend = getattr(config, "backend", config)  # inside `methods.WithRemoval`
-    if "blas_threads" not in out and isinstance(backend, LinearConfig):
-        out["blas_threads"] = str(blas_threads)
-    return out
 
 
 def solve_once(request: SolveRequest) -> dict[str, Any]:
@@ -443,8 +425,7 @@ def solve_once(request: SolveRequest) -> dict[str, Any]:
     graph = load_graph(request.graph, request.data)
     load_s = time.perf_counter() - t
     method = get_method(request.method)
-    config = method.config(pinned_overrides(request.method, request.overrides,
-                                            request.blas_threads))
+    config = method.config(dict(request.overrides))
     warmup = warmup_graph(request.graph, graph) if request.warmup else None
 
     def solve(g: PoseGraph) -> Estimate:

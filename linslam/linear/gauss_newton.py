@@ -51,14 +51,6 @@ if TYPE_CHECKING:
     from linslam.linear.gps import PositionRows
 
 
-def rotation_matrices(theta: FloatArray) -> FloatArray:
-    """R(theta), shape (..., 2, 2)."""
-    c, s = np.cos(theta), np.sin(theta)
-    R = np.empty((*np.shape(theta), 2, 2))
-    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
-    return R
-
-
 def edge_normal_blocks(Ai: FloatArray, Aj: FloatArray, weight: FloatArray) -> FloatArray:
     """Per-edge normal blocks J^T W J (m, 2k, 2k) over (x_i, x_j), J = [Ai Aj] (m, d, 2k)."""
     J = np.concatenate([Ai, Aj], axis=2)

@@ -110,13 +110,8 @@ def test_the_benchmarks_are_the_only_harnesses_with_an_argument_parser():
 def test_a_pinned_run_pins_the_linear_back_ends_own_blas_threads(monkeypatch):
     from linslam.linear import threads
 
-    # above SUPERNODAL_ABOVE unknowns the back-end would take every usable core, over the
-    # caller's threadpoolctl limit, unless its own knob says the pin
-    assert measure.pinned_overrides("linear-best", {}, 1) == {"blas_threads": "1"}
-    assert measure.pinned_overrides("linear-paper", {}, 2) == {"blas_threads": "2"}
-    assert measure.pinned_overrides("linear-best", {"blas_threads": "2"}, 1) == {
-        "blas_threads": "2"}
-    assert measure.pinned_overrides("gtsam-lm", {}, 1) == {}
+    # above SUPERNODAL_ABOVE unknowns the back-end takes the usable cores, within the limit
+    # in force: the run's pin
     seen: list[int] = []
     original = threads.choose_blas_threads
 

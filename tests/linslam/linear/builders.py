@@ -160,3 +160,11 @@ def adjacency(i: IntArray, j: IntArray, n: int) -> sp.csr_matrix:
     A = sp.csr_matrix((ones, (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
     A.data[:] = 1.0
     return A
+
+
+def rotation_matrices(theta: FloatArray) -> FloatArray:
+    """R(theta), shape (..., 2, 2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.empty((*np.shape(theta), 2, 2))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
+    return R

@@ -339,7 +339,7 @@ def test_later_stages_include_the_gps_rows():
     theta = g.truth[:, 2] + rng.normal(0, 0.01, g.n_poses)
     # the position solve with the rows is the dense least squares of edges + rows
     p = refine_positions_linear(g, theta, None, 0j, extra=rows)
-    from linslam.linear.gauss_newton import rotation_matrices
+    from tests.linslam.linear.builders import rotation_matrices
 
     z = g.measurement
     # Log's translation part V(omega)^-1 Rz^T (R_i^T (p_j - p_i) - t_z), linear in p
